@@ -4,7 +4,13 @@ Description
 -----------
 ``OptionsEnv(env, options, gamma)`` wraps a gymnasium world.  One step of the
 wrapper runs one option to its termination by call-and-return
-(:func:`options.execution.run_option`) and returns the SMDP transition of spec §2.
+(:func:`options.execution.run_option`) and returns the SMDP transition.
+After every step, :attr:`OptionsEnv.transition` holds that exact
+:class:`~options.transition.Transition` ``(s, o, Σγ^i r_i, s', γ^k, terminated,
+truncated, k)`` in the wrapper's observation space, and :attr:`OptionsEnv.trace` the
+primitive steps of the option in the world's observations (what intra-option
+learners consume).  The learners of :mod:`options` read these two attributes; no
+round trip through ``info`` is needed.
 
 Action space
 ------------
@@ -37,13 +43,25 @@ the episode terminated), ``primitive_return`` (``Σ r_i``), ``option`` (its name
 ``steps`` (primitive steps so far this episode), ``action_mask`` (for the next
 decision) and the world's last ``info``.  A learner that discounts each decision
 by a fixed γ (stable-baselines3) ignores ``γ^k``; the exact SMDP target needs
-``info["discount"]`` (see :func:`run_high_level`).
+``info["discount"]`` or :attr:`OptionsEnv.transition`.  A rejected option (below)
+leaves a transition of ``k = 0`` steps with ``discount = 1`` (no time passed).
 
 Episode end
 -----------
 terminated: the world terminated inside the option.  truncated: the world was
 truncated, or ``max_decisions`` options have run, or ``max_steps`` primitive
-steps have passed (the running option is cut there).
+steps have passed this episode, or the step budget of :meth:`OptionsEnv.execute`
+ran out (the running option is cut there).  An option that runs past
+``max_option_steps`` primitive steps raises
+:class:`~options.execution.RunawayOptionError` naming it.
+
+Generators
+----------
+``reset(seed=s)`` seeds the world with ``s`` and the wrapper's own ``np_random``
+(which draws the options' stochastic terminations ``β_o``, and the actions of stochastic
+option policies that take a generator through ``seed(rng)``, e.g.
+:class:`~options.option.TabularOption`) with the seed sequence ``[s, 1]``: the two
+streams are independent, never the same stream twice.
 
 Starting state
 --------------
@@ -55,10 +73,17 @@ Arguments
 ``env`` (a gymnasium env), ``options`` (a sequence of :class:`~options.option.Option`),
 ``gamma`` (0.99), ``observation`` (``None`` = the world's), ``reward``,
 ``invalid_action``, ``invalid_penalty`` (0.0), ``max_decisions`` (``None``),
-``max_steps`` (``None``).
+``max_steps`` (``None``), ``max_option_steps`` (the safety cap,
+:data:`~options.execution.DEFAULT_MAX_OPTION_STEPS`; ``None`` for none), ``interruption``
+(``None`` = call-and-return; else an object with ``hook(option_index) -> (obs -> bool)``,
+e.g. :class:`options.interruption.InterruptionRule`: the running option is stopped
+wherever its hook says so, counted in :attr:`OptionsEnv.interruptions` and ``info["interrupted"]``).
 
 Version history
 ---------------
+* v1: ``transition``/``trace`` attributes, ``execute`` with a step budget, the option-termination
+  generator seeded apart from the world's, ``max_option_steps``; ``run_high_level`` removed (the
+  learners' own ``learn`` runs on this env).
 * v0: initial version.
 """
 
@@ -70,11 +95,12 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
-from tqdm.auto import tqdm
 
-from .execution import run_option
-from .option import Option, initiation_mask
+from .execution import DEFAULT_MAX_OPTION_STEPS, run_option
+from .option import Option, initiation_masks
 from .transition import Transition
+
+__all__ = ["OptionsEnv"]
 
 
 class OptionsEnv(gym.Env):
@@ -83,7 +109,8 @@ class OptionsEnv(gym.Env):
     def __init__(self, env: gym.Env, options: Sequence[Option], gamma: float = 0.99,
                  observation: Callable[[Any], Any] | None = None, reward: str = "discounted",
                  invalid_action: str = "ignore", invalid_penalty: float = 0.0,
-                 max_decisions: int | None = None, max_steps: int | None = None):
+                 max_decisions: int | None = None, max_steps: int | None = None,
+                 max_option_steps: int | None = DEFAULT_MAX_OPTION_STEPS, interruption: Any = None):
         if not options:
             raise ValueError("OptionsEnv needs at least one option")
         for i, o in enumerate(options):
@@ -95,9 +122,12 @@ class OptionsEnv(gym.Env):
             raise ValueError(f"reward must be 'discounted' or 'sum', got {reward!r}")
         if invalid_action not in ("ignore", "raise"):
             raise ValueError(f"invalid_action must be 'ignore' or 'raise', got {invalid_action!r}")
-        for name, v in (("max_decisions", max_decisions), ("max_steps", max_steps)):
+        for name, v in (("max_decisions", max_decisions), ("max_steps", max_steps),
+                        ("max_option_steps", max_option_steps)):
             if v is not None and (int(v) != v or v < 1):
                 raise ValueError(f"{name} must be a positive integer or None, got {v!r}")
+        if interruption is not None and not callable(getattr(interruption, "hook", None)):
+            raise TypeError("interruption must have hook(option_index) -> (obs -> bool), e.g. an InterruptionRule")
         if observation is not None and not hasattr(observation, "observation_space"):
             raise TypeError("observation must have an observation_space (an abstraction or feature map)")
         self.env = env
@@ -109,13 +139,34 @@ class OptionsEnv(gym.Env):
         self.invalid_penalty = float(invalid_penalty)
         self.max_decisions = max_decisions
         self.max_steps = max_steps
+        self.max_option_steps = max_option_steps
+        self.interruption = interruption
         self.action_space = spaces.Discrete(len(self.options))
         self.observation_space = env.observation_space if observation is None else observation.observation_space
         self.render_mode = getattr(env, "render_mode", None)
         self.metadata = dict(getattr(env, "metadata", {}))
+        self._mask_of = initiation_masks(self.options)
         self.world_obs: Any = None
+        self.transition: Transition | None = None
+        self.trace: list[Transition] = []
         self._decisions = 0
         self._steps = 0
+        self._interruptions = 0
+
+    @property
+    def interruptions(self) -> int:
+        """Options stopped by the interruption rule so far this episode."""
+        return self._interruptions
+
+    @property
+    def steps(self) -> int:
+        """Primitive steps so far this episode."""
+        return self._steps
+
+    @property
+    def decisions(self) -> int:
+        """Options chosen so far this episode."""
+        return self._decisions
 
     @property
     def option_names(self) -> list[str]:
@@ -130,34 +181,54 @@ class OptionsEnv(gym.Env):
         """``bool[n_options]``: options whose initiation set holds the current world state."""
         if self.world_obs is None:
             raise RuntimeError("call reset() before action_masks()")
-        return initiation_mask(self.options, self.world_obs)
+        return np.array(self._mask_of(self.world_obs), dtype=bool)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if seed is not None:
+            self.np_random = np.random.default_rng([int(seed), 1])
+            for o in self.options:
+                if callable(getattr(o, "seed", None)):
+                    o.seed(self.np_random)
         self.world_obs, info = self.env.reset(seed=seed, options=options)
-        self._decisions = self._steps = 0
+        self._decisions = self._steps = self._interruptions = 0
+        self.transition, self.trace = None, []
         info = dict(info)
         info["action_mask"] = self.action_masks()
         return self._observe(self.world_obs), info
 
     def step(self, action):
+        """Run option ``action`` to its termination; see the module docstring."""
+        return self.execute(action)
+
+    def execute(self, action, max_steps: int | None = None):
+        """:meth:`step` with a step budget: the option is cut (``truncated``) after ``max_steps`` primitive steps."""
         if self.world_obs is None:
             raise RuntimeError("call reset() before step()")
         if not self.action_space.contains(action):
             raise ValueError(f"action {action!r} is not an option index in [0, {len(self.options)})")
+        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
         a = int(action)
         option = self.options[a]
         self._decisions += 1
         cut = self.max_decisions is not None and self._decisions >= self.max_decisions
+        obs = self._observe(self.world_obs)
         if not option.initiation(self.world_obs):
             if self.invalid_action == "raise":
                 option.check_initiation(self.world_obs)
+            self.transition = Transition(obs, a, self.invalid_penalty, obs, 1.0, False, cut, 0)
+            self.trace = []
             info = {"k": 0, "discounted_return": 0.0, "discount": 1.0, "primitive_return": 0.0,
                     "option": option.name, "invalid_option": True, "steps": self._steps,
                     "action_mask": self.action_masks()}
-            return self._observe(self.world_obs), self.invalid_penalty, False, cut, info
-        budget = None if self.max_steps is None else self.max_steps - self._steps
-        res = run_option(self.env, self.world_obs, option, self.gamma, self.np_random, action=a, max_steps=budget)
+            return obs, self.invalid_penalty, False, cut, info
+        budgets = [b for b in (max_steps, None if self.max_steps is None else self.max_steps - self._steps)
+                   if b is not None]
+        hook = None if self.interruption is None else self.interruption.hook(a)
+        res = run_option(self.env, self.world_obs, option, self.gamma, self.np_random, action=a, interrupt=hook,
+                         max_steps=min(budgets) if budgets else None, max_option_steps=self.max_option_steps)
+        self._interruptions += int(res.interrupted)
         t = res.transition
         self.world_obs = t.next_obs
         self._steps += t.k
@@ -165,75 +236,19 @@ class OptionsEnv(gym.Env):
         terminated = t.terminated
         truncated = t.truncated or (not terminated and (cut or (self.max_steps is not None
                                                                  and self._steps >= self.max_steps)))
+        next_obs = self._observe(self.world_obs)
+        self.transition = Transition(obs, a, t.reward, next_obs, t.discount, terminated, truncated, t.k)
+        self.trace = res.trace
         info = {"k": t.k, "discounted_return": t.reward, "discount": t.discount, "primitive_return": primitive,
-                "option": option.name, "invalid_option": False, "steps": self._steps, "world_info": res.info,
+                "option": option.name, "invalid_option": False, "interrupted": res.interrupted,
+                "steps": self._steps, "world_info": res.info,
                 "is_success": bool(res.info.get("is_success", terminated))}
         info["action_mask"] = self.action_masks() if not terminated else np.zeros(len(self.options), bool)
         reward = t.reward if self.reward_type == "discounted" else primitive
-        return self._observe(self.world_obs), float(reward), bool(terminated), bool(truncated), info
+        return next_obs, float(reward), bool(terminated), bool(truncated), info
 
     def render(self):
         return self.env.render()
 
     def close(self):
         self.env.close()
-
-
-def run_high_level(env: OptionsEnv, learner: Any, n_episodes: int, learn: bool = True,
-                   deterministic: bool = False, seed: int | None = None, progress_bar: bool = False,
-                   callback: Callable[[int, dict[str, Any]], bool | None] | None = None,
-                   on_decision: Callable[[Transition, dict[str, Any]], None] | None = None) -> list[dict]:
-    """Run a high-level learner of :mod:`options` on an :class:`OptionsEnv` for ``n_episodes``.
-
-    Each decision is the exact SMDP transition ``(s, o, Σγ^i r_i, s', γ^k)`` in the
-    env's observation (an abstraction, features or the world's).  Learners:
-
-    * ``update(t, next_mask)`` (``QLearning``, ``LinearQLearning``) — after every option;
-    * ``update(t, next_action)`` (``SARSA``) — after the next option is chosen;
-    * ``update_episode(transitions, masks)`` (``OptionPolicyGradient``) — at the episode's end.
-
-    ``learn=False`` evaluates (``deterministic=True``: greedy ``predict``).  Returns per-episode
-    stats: ``steps`` (primitive), ``decisions``, ``return`` (discounted), ``success`` (terminated).
-    ``seed`` seeds the first reset only (later resets continue the env's generator).
-    """
-    from .learners import SARSA
-
-    episodic = hasattr(learner, "update_episode")
-    sarsa = isinstance(learner, SARSA)
-    choose = learner.predict if deterministic else learner.act
-    history = []
-    for ep in tqdm(range(n_episodes), disable=not progress_bar, desc=type(learner).__name__, leave=False):
-        obs, info = env.reset(seed=seed if ep == 0 else None)
-        mask = info["action_mask"]
-        a = choose(obs, mask)
-        transitions, masks = [], []
-        ret, disc = 0.0, 1.0
-        while True:
-            next_obs, r, terminated, truncated, info = env.step(a)
-            t = Transition(obs, a, r, next_obs, info["discount"], terminated, truncated, max(info["k"], 1))
-            ret += disc * info["discounted_return"]
-            disc *= info["discount"] if not terminated else 0.0
-            done = terminated or truncated
-            next_mask = info["action_mask"]
-            if on_decision is not None:
-                on_decision(t, info)
-            nxt = None if done else choose(next_obs, next_mask)
-            if learn:
-                if episodic:
-                    transitions.append(t)
-                    masks.append(mask)
-                elif sarsa:
-                    learner.update(t, nxt)
-                else:
-                    learner.update(t, next_mask)
-            if done:
-                break
-            obs, mask, a = next_obs, next_mask, nxt
-        if learn and episodic:
-            learner.update_episode(transitions, masks)
-        stats = {"episode": ep, "steps": info["steps"], "decisions": env._decisions, "return": ret,
-                 "success": bool(terminated)}
-        history.append(stats)
-        if callback is not None and callback(ep, stats) is False:
-            break
-    return history

@@ -1,9 +1,10 @@
-"""Call-and-return execution of options in a gymnasium environment.
+"""Call-and-return execution of options in a gymnasium environment: the one place an option runs.
 
 ``run_option(env, obs, option, gamma, rng)`` checks ``obs ∈ I_o``, resets the
 option, then repeats: ``a = π_o(s)``; step the env; stop when the episode
-terminates or is truncated, when the time limit is spent, or with
-probability ``β_o(s')``.  It returns the SMDP transition of spec §2
+terminates or is truncated, when the option's time limit is spent, when the
+caller's step budget ``max_steps`` is spent, or with probability ``β_o(s')``
+(drawn from ``rng``).  It returns the SMDP transition
 
     reward = Σ_{i<k} γ^i r_i,   discount = γ^k  (0 if the episode terminated)
 
@@ -11,6 +12,16 @@ and the primitive trace — one ``Transition.step`` per primitive action —
 that intra-option learners consume.  If ``π_o`` returns another option, that
 option is run to its own termination (options call options) and its steps
 join the caller's trace and duration.
+
+Budgets and truncation belong here and nowhere else: a transition cut by
+``max_steps`` (the episode's step budget) is ``truncated``, as is one whose
+world truncated.  The end of an option's own ``time_limit`` is an ordinary
+option termination, not a truncation.
+
+An option that would run past ``max_option_steps`` primitive steps in one
+execution (default :data:`DEFAULT_MAX_OPTION_STEPS`) raises
+:class:`RunawayOptionError` naming it, instead of running forever while its
+trace grows; ``max_option_steps=None`` removes the cap where a long option is meant.
 """
 
 from __future__ import annotations
@@ -19,10 +30,18 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 import numpy as np
-from tqdm.auto import tqdm
 
 from .option import Option
 from .transition import Transition
+
+__all__ = ["OptionResult", "RunawayOptionError", "run_option", "DEFAULT_MAX_OPTION_STEPS"]
+
+DEFAULT_MAX_OPTION_STEPS = 10_000
+"""The default safety cap on one execution of an option, in primitive steps."""
+
+
+class RunawayOptionError(RuntimeError):
+    """An option ran past its safety cap of primitive steps without terminating."""
 
 
 @dataclass
@@ -45,7 +64,8 @@ class OptionResult:
 
 def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Generator,
                action: Any = None, interrupt: Callable[[Any], bool] | None = None,
-               max_steps: int | None = None, _depth: int = 0) -> OptionResult:
+               max_steps: int | None = None, max_option_steps: int | None = DEFAULT_MAX_OPTION_STEPS,
+               _depth: int = 0) -> OptionResult:
     """Execute ``option`` from ``obs`` until it terminates; see the module docstring.
 
     Args:
@@ -53,8 +73,18 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         action: the label stored as the SMDP transition's action (default: the option).
         interrupt: ``obs -> bool`` checked whenever the option would continue;
             ``True`` stops it there (execution with interruption).
-        max_steps: stop after this many primitive steps even if the option would continue.
+        max_steps: the caller's step budget: stop after this many primitive steps even if the
+            option would continue; the transition is then ``truncated``.
+        max_option_steps: the safety cap (module docstring); ``None`` for none.
+
+    Raises:
+        InitiationError: ``obs ∉ I_o``.
+        RunawayOptionError: the option would run past ``max_option_steps``.
     """
+    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
+        raise ValueError(f"option {option.name!r}: max_steps must be a positive integer or None, got {max_steps!r}")
+    if max_option_steps is not None and (int(max_option_steps) != max_option_steps or max_option_steps < 1):
+        raise ValueError(f"max_option_steps must be a positive integer or None, got {max_option_steps!r}")
     if _depth > 64:
         raise RecursionError(f"option {option.name!r}: options calling options nested deeper than 64")
     option.check_initiation(obs)
@@ -69,7 +99,9 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         choice = option.policy(obs)
         if isinstance(choice, Option):
             budget = None if max_steps is None else max_steps - len(rewards)
-            sub = run_option(env, obs, choice, gamma, rng, interrupt=None, max_steps=budget, _depth=_depth + 1)
+            cap = None if max_option_steps is None else max_option_steps - len(rewards)
+            sub = run_option(env, obs, choice, gamma, rng, interrupt=None, max_steps=budget,
+                             max_option_steps=cap, _depth=_depth + 1)
             trace.extend(sub.trace)
             rewards.extend(t.reward for t in sub.trace)
             next_obs, info = sub.next_obs, sub.info
@@ -84,6 +116,7 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         if limit is not None and len(rewards) >= limit:
             break
         if max_steps is not None and len(rewards) >= max_steps:
+            truncated = True
             break
         beta = option.termination(obs)
         if beta >= 1.0 or (beta > 0.0 and rng.random() < beta):
@@ -91,25 +124,11 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         if interrupt is not None and interrupt(obs):
             interrupted = True
             break
+        if max_option_steps is not None and len(rewards) >= max_option_steps:
+            raise RunawayOptionError(
+                f"option {option.name!r} ran {len(rewards)} primitive steps without terminating, the safety cap "
+                f"max_option_steps={max_option_steps}; give it a termination or a time_limit, or raise the cap "
+                "(None removes it)")
     transition = Transition.from_rewards(start, option if action is None else action, rewards, obs,
                                          gamma, terminated, truncated)
     return OptionResult(transition, trace, info, interrupted)
-
-
-def run_episodes(agent, env, options, n_episodes: int, gamma: float,
-                 callback: Callable[[int, dict[str, Any]], bool | None] | None = None,
-                 progress_bar: bool = False, seed: int | None = None,
-                 max_steps: int | None = None) -> list[dict[str, Any]]:
-    """The ``learn`` loop of the option-level learners: ``n_episodes`` of ``agent.run_episode``.
-
-    The env is reset with ``seed`` before the first episode only; ``callback(episode, stats)``
-    runs after each episode, and returning ``False`` stops.  Returns the per-episode stats.
-    """
-    history = []
-    for ep in tqdm(range(n_episodes), disable=not progress_bar, desc=type(agent).__name__, leave=False):
-        obs, _ = env.reset(seed=seed if ep == 0 else None)
-        stats = agent.run_episode(env, options, gamma, obs, max_steps=max_steps)
-        history.append(stats)
-        if callback is not None and callback(ep, stats) is False:
-            break
-    return history

@@ -34,9 +34,8 @@ from typing import Any
 import numpy as np
 
 from . import checkpoint
-from .execution import run_episodes, run_option
 from .models import OptionModels
-from .option import Option, initiation_mask
+from .smdp import OptionLearner
 from .transition import Transition
 from .values import Estimator, discounted_returns, load_estimator
 
@@ -121,8 +120,8 @@ class OptionPGConfig:
             raise ValueError(f"alpha must be positive, got {self.alpha}")
 
 
-class OptionPolicyGradient:
-    """REINFORCE with a baseline over options (module docstring).
+class OptionPolicyGradient(OptionLearner):
+    """REINFORCE with a baseline over options (module docstring), on an :class:`options.env.OptionsEnv`.
 
     Args:
         n_options: number of options (the columns of ``θ``).
@@ -135,32 +134,52 @@ class OptionPolicyGradient:
     """
 
     kind = "learner.option_pg"
-    version = 1
+    version = 2
 
     def __init__(self, n_options: int, n_states: int | None = None,
                  features: Callable[[Any], np.ndarray] | None = None, n_features: int | None = None,
                  alpha: float = 0.1, baseline: Estimator | None = None, discount_weighting: bool = True,
                  seed: int | None = None):
+        self._init_protocol(seed)
         self.config = OptionPGConfig(float(alpha), bool(discount_weighting), seed)
         self.policy = SoftmaxOptionPolicy(n_options, n_states, features, n_features)
         if baseline is not None and not isinstance(baseline, Estimator):
             raise TypeError(f"baseline must be an options.values estimator, got {type(baseline).__name__}")
         self.baseline = baseline
-        self.rng = np.random.default_rng(seed)
+        self._episode: list[Transition] = []
+        self._masks: list[np.ndarray | None] = []
+        self._mask: np.ndarray | None = None
+
+    @property
+    def n_options(self) -> int:
+        return self.policy.n_options
 
     # -- acting
     def act(self, obs: Any, mask: np.ndarray | None = None) -> int:
         """Sample ``o ~ π(·|s)`` among available options."""
+        self._mask = mask
         p = self.policy.probs(obs, mask)
         return int(np.searchsorted(np.cumsum(p), self.rng.random() * p.sum(), side="right").clip(0, len(p) - 1))
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> int:
-        """Most probable available option (lowest index among ties), or a sample."""
+    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+        """``(most probable available option, None)`` (lowest index among ties), or a sample."""
         if not deterministic:
-            return self.act(obs, mask)
-        return int(np.argmax(self.policy.probs(obs, mask)))
+            return self.act(obs, mask), None
+        return int(np.argmax(self.policy.probs(obs, mask))), None
 
     # -- learning
+    def begin_episode(self) -> None:
+        self._episode, self._masks = [], []
+
+    def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
+        """Keep the transition (with the mask it was chosen under); at the episode's end, :meth:`update_episode`."""
+        self._episode.append(t)
+        self._masks.append(self._mask)
+        if done:
+            self.update_episode(self._episode, self._masks)
+            return None
+        return self.act(t.next_obs, next_mask)
+
     def update_episode(self, transitions: Sequence[Transition], masks: Sequence[np.ndarray | None]) -> np.ndarray:
         """Apply the REINFORCE step for one finished episode of SMDP transitions; return the advantages.
 
@@ -191,46 +210,10 @@ class OptionPolicyGradient:
                 self.baseline.update(t)
         return adv
 
-    def run_episode(self, env, options: Sequence[Option], gamma: float, obs: Any,
-                    max_steps: int | None = None, learn: bool = True) -> dict[str, Any]:
-        """Run one episode choosing options by ``π`` (call-and-return); learn at its end."""
-        transitions, masks = [], []
-        steps = 0
-        while True:
-            mask = initiation_mask(options, obs)
-            o = self.act(obs, mask)
-            budget = None if max_steps is None else max_steps - steps
-            res = run_option(env, obs, options[o], gamma, self.rng, action=o, max_steps=budget)
-            t = res.transition
-            steps += t.k
-            if max_steps is not None and steps >= max_steps and not t.done:
-                t = Transition(t.obs, t.action, t.reward, t.next_obs, t.discount, False, True, t.k)
-            transitions.append(t)
-            masks.append(mask)
-            obs = t.next_obs
-            if t.done:
-                break
-        if learn:
-            self.update_episode(transitions, masks)
-        G = discounted_returns(transitions)
-        return {"steps": steps, "decisions": len(transitions), "return": float(G[0]),
-                "terminated": transitions[-1].terminated}
-
-    def learn(self, env, options: Sequence[Option], n_episodes: int, gamma: float,
-              callback: Callable[[int, dict[str, Any]], bool | None] | None = None,
-              progress_bar: bool = False, seed: int | None = None, max_steps: int | None = None) -> list[dict]:
-        """Run ``n_episodes`` of REINFORCE; ``callback(episode, stats)`` returning ``False`` stops."""
-        if len(options) != self.policy.n_options:
-            raise ValueError(f"{len(options)} options for a policy over {self.policy.n_options}")
-        return run_episodes(self, env, options, n_episodes, gamma, callback, progress_bar, seed, max_steps)
-
     # -- persistence
     def save(self, path: str | os.PathLike) -> Path:
         """Save ``θ``, the configuration and the generator state; a baseline goes to ``<path>.baseline.npz``."""
-        cfg = asdict(self.config) | {"n_options": self.policy.n_options, "tabular": self.policy.tabular,
-                                     "n_weights": self.policy.n_weights, "baseline": self.baseline is not None,
-                                     "rng_state": self.rng.bit_generator.state}
-        out = checkpoint.save(path, self.kind, self.version, cfg, {"theta": self.policy.theta})
+        out = super().save(path)
         if self.baseline is not None:
             self.baseline.save(_baseline_path(out))
         return out
@@ -239,24 +222,33 @@ class OptionPolicyGradient:
     def load(cls, path: str | os.PathLike, features: Callable[[Any], np.ndarray] | None = None,
              baseline_features: Callable[[Any], np.ndarray] | None = None) -> OptionPolicyGradient:
         """Load a saved learner; a linear policy (or linear baseline) needs its feature function again."""
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        cfg = dict(meta["config"])
-        tabular, n_w = cfg.pop("tabular"), cfg.pop("n_weights")
-        has_baseline = cfg.pop("baseline")
-        rng_state = cfg.pop("rng_state")
-        if not tabular and features is None:
-            raise ValueError(f"{path}: holds a linear policy; pass features= (the feature function is code)")
-        kw = {"n_states": n_w} if tabular else {"features": features, "n_features": n_w}
         p = Path(path)
         stored = p if p.suffix == ".npz" else p.with_name(p.name + ".npz")
-        baseline = load_estimator(_baseline_path(stored), features=baseline_features) if has_baseline else None
+        return super().load(path, features=features, baseline_features=baseline_features,
+                            baseline_path=_baseline_path(stored))
+
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        cfg = asdict(self.config) | {"n_options": self.policy.n_options, "tabular": self.policy.tabular,
+                                     "n_weights": self.policy.n_weights, "baseline": self.baseline is not None}
+        return cfg, {"theta": self.policy.theta}
+
+    @classmethod
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> OptionPolicyGradient:
+        cfg = dict(config)
+        features = code.get("features")
+        tabular, n_w = cfg.pop("tabular"), cfg.pop("n_weights")
+        if not tabular and features is None:
+            raise checkpoint.CheckpointError("the checkpoint holds a linear policy; pass features= "
+                                             "(the feature function is code)")
+        kw = {"n_states": n_w} if tabular else {"features": features, "n_features": n_w}
+        baseline = load_estimator(code["baseline_path"], features=code.get("baseline_features")) \
+            if cfg.pop("baseline") else None
         learner = cls(cfg.pop("n_options"), alpha=cfg["alpha"], discount_weighting=cfg["discount_weighting"],
                       seed=cfg["seed"], baseline=baseline, **kw)
         theta = arrays.get("theta")
         if theta is None or theta.shape != learner.policy.theta.shape:
-            raise checkpoint.CheckpointError(f"{path}: theta missing or of the wrong shape")
+            raise checkpoint.CheckpointError("theta missing or of the wrong shape")
         learner.policy.theta = theta.astype(float)
-        learner.rng.bit_generator.state = rng_state
         return learner
 
 

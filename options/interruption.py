@@ -15,7 +15,9 @@ SMDP-optimal ``Q_O*`` and ``μ'`` is ``μ`` with interruption, then
 at least as well as the SMDP-optimal policy over the same options, and better
 wherever an interruption happens with positive probability and changes the choice.
 
-Built on :func:`options.execution.run_option`'s ``interrupt`` hook.
+Built on :func:`options.execution.run_option`'s ``interrupt`` hook; an
+:class:`~options.env.OptionsEnv` given ``interruption=rule`` executes every option so,
+and :func:`run_episode` runs the greedy policy of a rule through the one decision loop.
 :func:`interruption_values` evaluates both executions exactly on a tabular
 world by one linear solve over (state, running option) pairs.
 """
@@ -27,10 +29,12 @@ from typing import Any
 
 import numpy as np
 
+from .env import OptionsEnv
 from .execution import OptionResult, run_option
 from .learners import greedy
 from .models import TabularMDP
 from .option import Option, TabularOption, initiation_mask
+from .smdp import run_decisions
 
 __all__ = ["InterruptionRule", "run_with_interruption", "run_episode", "interruption_values"]
 
@@ -86,35 +90,17 @@ def run_with_interruption(env, obs: Any, option: int, rule: InterruptionRule, ga
                       interrupt=rule.hook(option), max_steps=max_steps)
 
 
-def run_episode(env, rule: InterruptionRule, gamma: float, rng: np.random.Generator, interrupt: bool = True,
-                obs: Any = None, max_steps: int | None = None) -> dict[str, Any]:
-    """One episode of greedy option selection by ``rule.q``, with or without interruption.
+def run_episode(env, rule: InterruptionRule, gamma: float, interrupt: bool = True, seed: int | None = None,
+                max_steps: int | None = None) -> dict[str, Any]:
+    """One episode of greedy option selection by ``rule.q`` on the world ``env``, with or without interruption.
 
-    ``obs`` is the first observation (default: ``env.reset()``).  Returns the
-    discounted ``return``, primitive ``steps``, ``decisions`` and ``interruptions``.
+    Runs :func:`options.smdp.run_decisions` on an :class:`~options.env.OptionsEnv` over
+    ``rule.options`` (``interruption=rule`` when ``interrupt``); ``seed`` seeds the reset.
+    Returns the per-episode statistics of :mod:`options.protocol` plus ``interruptions``.
     """
-    if obs is None:
-        obs, _ = env.reset()
-    steps = decisions = interruptions = 0
-    ret, disc = 0.0, 1.0
-    while True:
-        o = rule.choose(obs)
-        budget = None if max_steps is None else max_steps - steps
-        if interrupt:
-            res = run_with_interruption(env, obs, o, rule, gamma, rng, max_steps=budget)
-        else:
-            res = run_option(env, obs, rule.options[o], gamma, rng, action=o, max_steps=budget)
-        t = res.transition
-        ret += disc * t.reward
-        disc *= gamma ** t.k
-        steps += t.k
-        decisions += 1
-        interruptions += int(res.interrupted)
-        obs = t.next_obs
-        if t.done or (max_steps is not None and steps >= max_steps):
-            break
-    return {"return": ret, "steps": steps, "decisions": decisions, "interruptions": interruptions,
-            "terminated": t.terminated}
+    smdp = OptionsEnv(env, rule.options, gamma, max_steps=max_steps, interruption=rule if interrupt else None)
+    stats = run_decisions(smdp, lambda obs, mask: rule.choose(obs), seed=seed)
+    return stats | {"interruptions": smdp.interruptions}
 
 
 def interruption_values(mdp: TabularMDP, options: Sequence[TabularOption], q: np.ndarray, gamma: float,

@@ -1,7 +1,9 @@
 """Intra-option learning and learned option models (Sutton, Precup & Singh 1999, §§3–4).
 
-Every learner here works on tabular Markov options (:class:`~options.option.TabularOption`)
-and consumes the one transition type (:mod:`options.transition`).
+Every learner here works on Markov options over integer states whose policy can be
+queried for ``π_o(a|s)`` (:meth:`options.option.Option.action_probabilities`: tabular
+and primitive options, options built with ``probabilities=``, …) and consumes the one
+transition type (:mod:`options.transition`).
 
 **Intra-option Q-learning.**  After every *primitive* step ``(s, a, r, s', d)``
 (``d = γ``, or 0 if the episode terminated) taken by *any* behaviour — random
@@ -49,10 +51,8 @@ the Robbins–Monro conditions; ``alpha = 1, power = 1`` is the sample average).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -61,7 +61,8 @@ from tqdm.auto import tqdm
 from . import checkpoint
 from .learners import EpsilonGreedy, greedy
 from .models import OptionModels, smdp_value_iteration
-from .option import TabularOption
+from .option import Option, TabularOption
+from .smdp import OptionLearner
 from .transition import Transition
 
 __all__ = [
@@ -106,24 +107,36 @@ class _Tables:
     deterministic: np.ndarray  # bool [n_options]
 
 
-def option_tables(options: Sequence[TabularOption], n_actions: int) -> _Tables:
-    """Arrays the intra-option learners index: ``π_o(a|s)``, ``β``, ``I`` and consistency lists."""
+def option_tables(options: Sequence[Option], n_actions: int, n_states: int | None = None) -> _Tables:
+    """Arrays the intra-option learners index: ``π_o(a|s)``, ``β``, ``I`` and consistency lists.
+
+    :class:`~options.option.TabularOption` s give their tables; any other option is
+    queried state by state (``initiation``, ``termination``, ``action_probabilities``)
+    over ``range(n_states)``, which must then be given.
+    """
     if not options:
         raise ValueError("no options given")
     for o in options:
-        if not isinstance(o, TabularOption):
-            raise TypeError(f"option {o.name!r} is a {type(o).__name__}; intra-option learning needs TabularOptions")
+        if not isinstance(o, Option):
+            raise TypeError(f"options must be options.Option objects, got a {type(o).__name__}")
         if o.time_limit is not None and o.time_limit > 1:
             raise ValueError(f"option {o.name!r} has a time limit: intra-option learning needs Markov options")
-    n = options[0].n_states
-    for o in options:
-        if o.n_states != n:
-            raise ValueError(f"option {o.name!r} has {o.n_states} states, option {options[0].name!r} {n}")
-    probs = np.stack([o.action_probs(n_actions) for o in options])
+    sizes = {o.n_states for o in options if isinstance(o, TabularOption)}
+    if n_states is None:
+        if not sizes:
+            raise ValueError("n_states is needed for options that are not TabularOptions")
+        n_states = sizes.pop() if len(sizes) == 1 else None
+    if n_states is None or any(o.n_states != n_states for o in options if isinstance(o, TabularOption)):
+        raise ValueError(f"options of different numbers of states: {[getattr(o, 'n_states', None) for o in options]}")
+    n = int(n_states)
+    probs = np.stack([o.action_probs(n_actions) if isinstance(o, TabularOption)
+                      else np.stack([o.action_probabilities(s, n_actions) for s in range(n)]) for o in options])
     if probs.shape[2] != n_actions:
         raise ValueError(f"options have {probs.shape[2]} actions, expected {n_actions}")
-    beta = np.stack([np.where(o.time_limit == 1, 1.0, o.beta) for o in options]).T.copy()
-    init = np.stack([o.init for o in options]).T.copy()
+    beta = np.stack([np.ones(n) if o.time_limit == 1 else o.beta if isinstance(o, TabularOption)
+                     else np.array([o.termination(s) for s in range(n)], float) for o in options]).T.copy()
+    init = np.stack([o.init if isinstance(o, TabularOption) else np.array([o.initiation(s) for s in range(n)], bool)
+                     for o in options]).T.copy()
     consistent, weights = [], []
     for s in range(n):
         cs, ws = [], []
@@ -133,7 +146,7 @@ def option_tables(options: Sequence[TabularOption], n_actions: int) -> _Tables:
             ws.append(probs[idx, s, a])
         consistent.append(cs)
         weights.append(ws)
-    det = np.array([o.actions is not None for o in options])
+    det = np.all((probs == 0.0) | (probs == 1.0), axis=(1, 2))
     return _Tables(probs, beta, init, consistent, weights, det)
 
 
@@ -160,21 +173,27 @@ def random_behaviour(n_actions: int) -> RandomBehaviour:
 
 
 class _IntraBase:
-    """Shared pieces of the learners fed primitive steps: tables, step sizes, a ``learn`` loop."""
+    """Shared pieces of the learners fed primitive steps: tables, step sizes, a behaviour loop.
 
-    def __init__(self, options: Sequence[TabularOption], n_actions: int, step_size: StepSize,
-                 seed: int | None):
+    Subclasses create ``self.rng`` (the generator of the behaviour and of selection) before calling it.
+    """
+
+    def __init__(self, options: Sequence[Option], n_actions: int, step_size: StepSize,
+                 n_states: int | None = None):
         self.options = list(options)
         self.n_actions = int(n_actions)
-        self.tables = option_tables(self.options, self.n_actions)
+        self.tables = option_tables(self.options, self.n_actions, n_states)
         self.n_states = self.tables.beta.shape[0]
-        self.n_options = len(self.options)
         self.step_size = step_size
         self.counts = np.zeros((self.n_states, self.n_options))
-        self.rng = np.random.default_rng(seed)
         self._available = [np.flatnonzero(row) for row in self.tables.init]
         self._constant = None if step_size.power else \
             [[np.minimum(step_size.alpha * w, 1.0) for w in ws] for ws in self.tables.weights]
+
+    @property
+    def n_options(self) -> int:
+        """Number of options learnt about."""
+        return len(self.options)
 
     def _consistent(self, s: int, a: int, behaviour_prob: float | None) -> tuple[np.ndarray, np.ndarray]:
         """``(options, α w_o)`` updated by a step taking ``a`` in ``s`` (counts advanced)."""
@@ -212,12 +231,15 @@ class _IntraBase:
         for t in trace:
             self.update(t, behaviour_prob)
 
-    def learn(self, env, n_steps: int, gamma: float,
-              behaviour: Callable[[Any, np.random.Generator], int] | None = None,
-              start_states: Sequence[int] | None = None,
-              callback: Callable[[int, Any], bool | None] | None = None, callback_every: int = 1000,
-              progress_bar: bool = False, seed: int | None = None) -> Any:
-        """Run ``behaviour`` (default: uniformly random primitive actions) for ``n_steps`` steps, learning.
+    def learn_from_behaviour(self, env, n_steps: int, gamma: float,
+                             behaviour: Callable[[Any, np.random.Generator], int] | None = None,
+                             start_states: Sequence[int] | None = None,
+                             callback: Callable[[int, Any], bool | None] | None = None, callback_every: int = 1000,
+                             progress_bar: bool = False, seed: int | None = None) -> Any:
+        """Run ``behaviour`` on the world ``env`` for ``n_steps`` primitive steps, learning from every step.
+
+        Off-policy learning without executing any option (default behaviour: uniformly
+        random primitive actions); the options are learnt about from the steps alone.
 
         Episodes restart on termination or truncation, from a uniformly drawn
         ``start_states`` entry (``env.reset(options={"start": s})``) when given.
@@ -258,26 +280,32 @@ class IntraOptionConfig:
     epsilon: float = 0.1
     initial: float = 0.0
     seed: int | None = None
+    n_states: int | None = None
 
 
-class IntraOptionQLearning(_IntraBase):
-    """Intra-option Q-learning over tabular options (module docstring).
+class IntraOptionQLearning(_IntraBase, OptionLearner):
+    """Intra-option Q-learning over Markov options (module docstring).
 
-    ``q[s, o]`` is the table; :meth:`update` takes one primitive step;
-    :meth:`learn` runs a behaviour in an env; :meth:`predict` is greedy over
-    available options; ``save``/``load`` use :mod:`options.checkpoint` and keep the
-    table, visit counts and generator state (the options themselves are code: pass
-    them again to :meth:`load`).
+    ``q[s, o]`` is the table; :meth:`update` takes one primitive step.
+    :meth:`learn` (the protocol's) executes options ε-greedily on an
+    :class:`~options.env.OptionsEnv` and learns from every primitive step of each
+    execution (``env.trace``), so every option consistent with each step learns, not
+    only the one running; :meth:`learn_from_behaviour` learns from any behaviour in the
+    world without executing options.  :meth:`predict` is greedy over available options;
+    ``save``/``load`` keep the table, visit counts and generator state (the options
+    themselves are code: pass them again, ``load(path, options=...)``).
     """
 
     kind = "learner.intra_option_q"
-    version = 1
+    version = 2
 
-    def __init__(self, options: Sequence[TabularOption], n_actions: int, alpha: float = 0.1,
-                 power: float = 0.0, epsilon: float = 0.1, initial: float = 0.0, seed: int | None = None):
-        super().__init__(options, n_actions, StepSize(alpha, power), seed)
+    def __init__(self, options: Sequence[Option], n_actions: int, alpha: float = 0.1,
+                 power: float = 0.0, epsilon: float = 0.1, initial: float = 0.0, seed: int | None = None,
+                 n_states: int | None = None):
+        self._init_protocol(seed)
+        super().__init__(options, n_actions, StepSize(alpha, power), n_states)
         self.config = IntraOptionConfig(int(n_actions), float(alpha), float(power), float(epsilon),
-                                        float(initial), seed)
+                                        float(initial), seed, self.n_states)
         self.q = np.full((self.n_states, self.n_options), float(initial))
         self.selection = EpsilonGreedy(epsilon)
 
@@ -305,34 +333,44 @@ class IntraOptionQLearning(_IntraBase):
 
     def act(self, obs: int, mask: np.ndarray | None = None) -> int:
         """ε-greedy option among those available in ``obs``."""
-        s = int(obs)
+        s = self._state(obs)
         return self.selection.select(self.q[s], self.tables.init[s] if mask is None else mask, self.rng)
 
-    def predict(self, obs: int, mask: np.ndarray | None = None, deterministic: bool = True) -> int:
-        """Greedy available option (lowest index among ties), or :meth:`act`."""
+    def predict(self, obs: int, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+        """``(greedy available option, None)`` (lowest index among ties), or :meth:`act`."""
         if not deterministic:
-            return self.act(obs, mask)
-        s = int(obs)
-        return greedy(self.q[s], self.tables.init[s] if mask is None else mask)
+            return self.act(obs, mask), None
+        s = self._state(obs)
+        return greedy(self.q[s], self.tables.init[s] if mask is None else mask), None
 
-    def save(self, path: str | os.PathLike) -> Path:
-        cfg = asdict(self.config) | {"option_names": [o.name for o in self.options],
-                                     "rng_state": self.rng.bit_generator.state}
-        return checkpoint.save(path, self.kind, self.version, cfg, {"q": self.q, "counts": self.counts})
+    def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
+        """Learn from every primitive step of the option just executed, then choose the next option."""
+        self.update_trace(trace)
+        return None if done else self.act(t.next_obs, next_mask)
+
+    def _state(self, obs: Any) -> int:
+        s = _integer(obs, "state")
+        if not 0 <= s < self.n_states:
+            raise ValueError(f"state {obs!r} is not an integer in [0, {self.n_states})")
+        return s
+
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        return asdict(self.config) | {"option_names": [o.name for o in self.options]}, \
+            {"q": self.q, "counts": self.counts}
 
     @classmethod
-    def load(cls, path: str | os.PathLike, options: Sequence[TabularOption]) -> IntraOptionQLearning:
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        cfg = dict(meta["config"])
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> IntraOptionQLearning:
+        cfg = dict(config)
+        options = code.get("options")
+        if options is None:
+            raise checkpoint.CheckpointError("an intra-option learner needs options= (options are code)")
         names = cfg.pop("option_names")
-        rng_state = cfg.pop("rng_state")
         if names != [o.name for o in options]:
-            raise checkpoint.CheckpointError(f"{path}: saved for options {names}, given {[o.name for o in options]}")
+            raise checkpoint.CheckpointError(f"saved for options {names}, given {[o.name for o in options]}")
         learner = cls(options, **cfg)
-        learner.rng.bit_generator.state = rng_state
         for key in ("q", "counts"):
             if arrays.get(key) is None or arrays[key].shape != getattr(learner, key).shape:
-                raise checkpoint.CheckpointError(f"{path}: array {key!r} missing or of the wrong shape")
+                raise checkpoint.CheckpointError(f"array {key!r} missing or of the wrong shape")
             setattr(learner, key, arrays[key].astype(float))
         return learner
 
@@ -340,9 +378,10 @@ class IntraOptionQLearning(_IntraBase):
 class IntraOptionModelLearner(_IntraBase):
     """Intra-option learning of ``r̂_o`` and ``p̂_o`` from primitive steps (module docstring)."""
 
-    def __init__(self, options: Sequence[TabularOption], n_actions: int, alpha: float = 0.1,
-                 power: float = 0.0, seed: int | None = None):
-        super().__init__(options, n_actions, StepSize(alpha, power), seed)
+    def __init__(self, options: Sequence[Option], n_actions: int, alpha: float = 0.1,
+                 power: float = 0.0, seed: int | None = None, n_states: int | None = None):
+        self.rng = np.random.default_rng(seed)
+        super().__init__(options, n_actions, StepSize(alpha, power), n_states)
         self.R = np.zeros((self.n_options, self.n_states))
         self.M = np.zeros((self.n_options, self.n_states, self.n_states))
 

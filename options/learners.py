@@ -15,22 +15,28 @@ its own discount (spec §2):
 ``O(s')`` is the initiation mask: selection and the max only range over
 options that may start in ``s'``.  Greedy ties are broken uniformly at random
 by the learner's generator, so a run is a function of its seed alone.
+
+The learners speak the protocol of :mod:`options.protocol` and learn on an
+:class:`options.env.OptionsEnv` through the one decision loop of :mod:`options.smdp`;
+on primitive actions, wrap the world with one-step options
+(:meth:`options.option.Option.primitive`).  ``update`` is also public, for
+transitions gathered elsewhere.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from . import checkpoint
-from .execution import run_episodes, run_option
-from .option import Option, initiation_masks
+from .smdp import OptionLearner
 from .transition import Transition
+
+__all__ = ["EpsilonGreedy", "Softmax", "greedy", "TabularConfig", "QLearning", "SARSA", "LinearConfig",
+           "LinearQLearning"]
 
 
 # ---------------------------------------------------------------- selection
@@ -118,11 +124,11 @@ class TabularConfig:
     seed: int | None = None
 
 
-class _TabularQ:
-    """Common table, selection, ``learn``/``predict``/``save``/``load`` of Q-learning and SARSA."""
+class _TabularQ(OptionLearner):
+    """Common table, selection, ``predict`` and persistence of Q-learning and SARSA."""
 
     kind = "learner.tabular_q"
-    version = 1
+    version = 2
 
     def __init__(self, n_states: int, n_actions: int, alpha: float = 0.125, epsilon: float = 0.1,
                  initial: float = 0.0, seed: int | None = None, selection: EpsilonGreedy | Softmax | None = None):
@@ -130,30 +136,38 @@ class _TabularQ:
             raise ValueError(f"need n_states ≥ 1 and n_actions ≥ 1, got {n_states}, {n_actions}")
         if not alpha > 0:
             raise ValueError(f"alpha must be positive, got {alpha}")
+        self._init_protocol(seed)
         self.config = TabularConfig(int(n_states), int(n_actions), float(alpha), float(epsilon), float(initial), seed)
         self.alpha = float(alpha)
         self.q = np.full((n_states, n_actions), float(initial))
         self.selection = selection if selection is not None else EpsilonGreedy(epsilon)
-        self.rng = np.random.default_rng(seed)
+
+    @property
+    def n_options(self) -> int:
+        return self.q.shape[1]
 
     # -- acting
     def act(self, obs: int, mask: np.ndarray | None = None) -> int:
         """Behaviour policy (ε-greedy or softmax) restricted to ``mask``."""
-        return self.selection.select(self.q[self._index(obs)], mask, self.rng)
+        return self.selection.select(self.q_values(obs), mask, self.rng)
 
-    def predict(self, obs: int, mask: np.ndarray | None = None, deterministic: bool = True) -> int:
-        """Greedy action (lowest index among ties) or, with ``deterministic=False``, :meth:`act`."""
+    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+        """``(greedy option, None)`` (lowest index among ties) or, with ``deterministic=False``, :meth:`act`."""
         if not deterministic:
-            return self.act(obs, mask)
-        return greedy(self.q[self._index(obs)], mask)
+            return self.act(obs, mask), None
+        return greedy(self.q_values(obs), mask), None
 
-    def greedy(self, obs: int, mask: np.ndarray | None = None) -> int:
+    def greedy(self, obs: Any, mask: np.ndarray | None = None) -> int:
         """Greedy action, ties broken at random by the learner's generator."""
-        return greedy(self.q[self._index(obs)], mask, self.rng)
+        return greedy(self.q_values(obs), mask, self.rng)
 
-    def value(self, obs: int, mask: np.ndarray | None = None) -> float:
+    def q_values(self, obs: Any) -> np.ndarray:
+        """``Q(s, ·)``."""
+        return self.q[self._index(obs)]
+
+    def value(self, obs: Any, mask: np.ndarray | None = None) -> float:
         """``max_{o ∈ O(s)} Q(s, o)``."""
-        row = self.q[self._index(obs)]
+        row = self.q_values(obs)
         return float(row.max() if mask is None else np.where(mask, row, -np.inf).max())
 
     def _index(self, obs: Any) -> int:
@@ -169,66 +183,21 @@ class _TabularQ:
         self.q[s, a] += self.alpha * delta
         return float(delta)
 
-    # -- learning from an environment
-    def learn(self, env, options: Sequence[Option], n_episodes: int, gamma: float,
-              callback: Callable[[int, dict[str, Any]], bool | None] | None = None,
-              progress_bar: bool = False, seed: int | None = None, max_steps: int | None = None) -> list[dict]:
-        """Run ``n_episodes`` of (SMDP) learning with ``options`` (indices = table columns).
-
-        ``callback(episode, stats)`` is called after each episode; returning ``False`` stops.
-        Returns per-episode stats: primitive ``steps``, ``decisions``, discounted ``return``.
-        """
-        if len(options) != self.q.shape[1]:
-            raise ValueError(f"{len(options)} options for a table with {self.q.shape[1]} columns")
-        return run_episodes(self, env, options, n_episodes, gamma, callback, progress_bar, seed, max_steps)
-
-    def run_episode(self, env, options: Sequence[Option], gamma: float, obs: Any,
-                    max_steps: int | None = None) -> dict[str, Any]:
-        """One episode of call-and-return execution with an update after every option."""
-        steps = decisions = 0
-        ret, disc = 0.0, 1.0
-        mask_of = initiation_masks(options)
-        mask = mask_of(obs)
-        o = self.act(obs, mask)
-        while True:
-            budget = None if max_steps is None else max_steps - steps
-            res = run_option(env, obs, options[o], gamma, self.rng, action=o, max_steps=budget)
-            t = res.transition
-            steps += t.k
-            decisions += 1
-            ret += disc * t.reward
-            disc *= gamma ** t.k
-            done = t.done or (max_steps is not None and steps >= max_steps)
-            next_mask = mask_of(t.next_obs)
-            o = self._learn_step(t, next_mask, done)
-            if done:
-                break
-            obs, mask = t.next_obs, next_mask
-        return {"steps": steps, "decisions": decisions, "return": ret, "terminated": t.terminated}
-
-    def _learn_step(self, t: Transition, next_mask: np.ndarray, done: bool) -> int | None:
-        raise NotImplementedError
-
     # -- persistence
-    def save(self, path: str | os.PathLike) -> Path:
-        """Save table, configuration and generator state (see :mod:`options.checkpoint`)."""
-        cfg = asdict(self.config) | {"class": type(self).__name__, "selection": _selection_config(self.selection),
-                                     "rng_state": self.rng.bit_generator.state}
-        return checkpoint.save(path, self.kind, self.version, cfg, {"q": self.q})
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        cfg = asdict(self.config) | {"class": type(self).__name__, "selection": _selection_config(self.selection)}
+        return cfg, {"q": self.q}
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> _TabularQ:
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        cfg = dict(meta["config"])
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> _TabularQ:
+        cfg = dict(config)
         klass = {"QLearning": QLearning, "SARSA": SARSA}.get(cfg.pop("class"))
         if klass is None or not issubclass(klass, cls):
-            raise checkpoint.CheckpointError(f"{path}: holds a learner that is not a {cls.__name__}")
-        sel = cfg.pop("selection")
-        rng_state = cfg.pop("rng_state")
-        learner = klass(**cfg, selection=_selection_from_config(sel))
-        learner.rng.bit_generator.state = rng_state
+            raise checkpoint.CheckpointError(f"the checkpoint holds a learner that is not a {cls.__name__}")
+        selection = _selection_from_config(cfg.pop("selection"))
+        learner = klass(**cfg, selection=selection)
         if arrays.get("q") is None or arrays["q"].shape != learner.q.shape:
-            raise checkpoint.CheckpointError(f"{path}: Q table missing or of the wrong shape")
+            raise checkpoint.CheckpointError("Q table missing or of the wrong shape")
         learner.q = arrays["q"].astype(float)
         return learner
 
@@ -241,7 +210,8 @@ class QLearning(_TabularQ):
         nxt = 0.0 if t.discount == 0 else self.value(t.next_obs, next_mask)
         return self._bootstrap(t, nxt)
 
-    def _learn_step(self, t, next_mask, done):
+    def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
+        """Update toward ``max_{o'} Q(s', o')``, then choose the next option."""
         self.update(t, next_mask)
         return None if done else self.act(t.next_obs, next_mask)
 
@@ -254,7 +224,8 @@ class SARSA(_TabularQ):
         nxt = 0.0 if t.discount == 0 or next_action is None else float(self.q[self._index(t.next_obs), next_action])
         return self._bootstrap(t, nxt)
 
-    def _learn_step(self, t, next_mask, done):
+    def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
+        """Choose the next option ``o'``, then update toward ``Q(s', o')``."""
         nxt = None if done else self.act(t.next_obs, next_mask)
         self.update(t, nxt)
         return nxt
@@ -295,11 +266,11 @@ class LinearQLearning(_TabularQ):
     docstring.  ``α_t = α / ‖x(s)‖²`` when ``normalize`` (so one-hot features give
     exactly the tabular learner), else ``α``.  ``features(obs) -> float[n_features]``
     is any feature map (:mod:`options.abstraction`); selection, ``learn``, ``predict``
-    and ``save`` are those of :class:`QLearning`; :meth:`load` needs the features again.
+    and ``save`` are those of :class:`QLearning`; :meth:`load` needs ``features=`` again.
     """
 
     kind = "learner.linear_q"
-    version = 1
+    version = 2
 
     def __init__(self, features: Callable[[Any], np.ndarray], n_features: int, n_actions: int,
                  alpha: float = 0.1, epsilon: float = 0.1, initial: float = 0.0, normalize: bool = True,
@@ -310,15 +281,15 @@ class LinearQLearning(_TabularQ):
             raise ValueError(f"need n_features ≥ 1 and n_actions ≥ 1, got {n_features}, {n_actions}")
         if not alpha > 0:
             raise ValueError(f"alpha must be positive, got {alpha}")
+        self._init_protocol(seed)
         self.config = LinearConfig(int(n_features), int(n_actions), float(alpha), float(epsilon), float(initial),
                                    bool(normalize), seed)
         self.features = features
         self.alpha = float(alpha)
         self.normalize = bool(normalize)
         self.weights = np.zeros((int(n_features), int(n_actions)))
-        self._initial = float(initial)
+        self.initial = float(initial)
         self.selection = selection if selection is not None else EpsilonGreedy(epsilon)
-        self.rng = np.random.default_rng(seed)
 
     @property
     def q(self) -> np.ndarray:
@@ -333,56 +304,36 @@ class LinearQLearning(_TabularQ):
 
     def q_values(self, obs: Any) -> np.ndarray:
         """``Q(s, ·) = Wᵀ x(s)`` (plus the constant ``initial``)."""
-        return self._x(obs) @ self.weights + self._initial
-
-    def act(self, obs: Any, mask: np.ndarray | None = None) -> int:
-        return self.selection.select(self.q_values(obs), mask, self.rng)
-
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> int:
-        if not deterministic:
-            return self.act(obs, mask)
-        return greedy(self.q_values(obs), mask)
-
-    def greedy(self, obs: Any, mask: np.ndarray | None = None) -> int:
-        return greedy(self.q_values(obs), mask, self.rng)
-
-    def value(self, obs: Any, mask: np.ndarray | None = None) -> float:
-        q = self.q_values(obs)
-        return float(q.max() if mask is None else np.where(mask, q, -np.inf).max())
+        return self._x(obs) @ self.weights + self.initial
 
     def update(self, t: Transition, next_mask: np.ndarray | None = None) -> float:
         """One semi-gradient backup (class docstring); returns the TD error."""
         x = self._x(t.obs)
         a = int(t.action)
         nxt = 0.0 if t.discount == 0 else self.value(t.next_obs, next_mask)
-        delta = t.reward + t.discount * nxt - (x @ self.weights[:, a] + self._initial)
+        delta = t.reward + t.discount * nxt - (x @ self.weights[:, a] + self.initial)
         step = self.alpha / max(float(x @ x), 1e-12) if self.normalize else self.alpha
         self.weights[:, a] += step * delta * x
         return float(delta)
 
-    def _learn_step(self, t, next_mask, done):
+    def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
+        """Update toward ``max_{o'} Q(s', o')``, then choose the next option."""
         self.update(t, next_mask)
         return None if done else self.act(t.next_obs, next_mask)
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Save weights, configuration and generator state (the feature function is code)."""
-        cfg = asdict(self.config) | {"selection": _selection_config(self.selection),
-                                     "rng_state": self.rng.bit_generator.state}
-        return checkpoint.save(path, self.kind, self.version, cfg, {"weights": self.weights})
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        return asdict(self.config) | {"selection": _selection_config(self.selection)}, {"weights": self.weights}
 
     @classmethod
-    def load(cls, path: str | os.PathLike, features: Callable[[Any], np.ndarray] | None = None) -> LinearQLearning:
-        """Load a saved learner; pass the same ``features`` it was trained with."""
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> LinearQLearning:
+        features = code.pop("features", None)
         if features is None:
-            raise ValueError(f"{path}: a linear learner needs features= (the feature function is code)")
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        cfg = dict(meta["config"])
-        sel = cfg.pop("selection")
-        rng_state = cfg.pop("rng_state")
-        learner = cls(features, **cfg, selection=_selection_from_config(sel))
-        learner.rng.bit_generator.state = rng_state
+            raise checkpoint.CheckpointError("a linear learner needs features= (the feature function is code)")
+        cfg = dict(config)
+        selection = _selection_from_config(cfg.pop("selection"))
+        learner = cls(features, **cfg, selection=selection)
         w = arrays.get("weights")
         if w is None or w.shape != learner.weights.shape:
-            raise checkpoint.CheckpointError(f"{path}: weights missing or of the wrong shape")
+            raise checkpoint.CheckpointError("weights missing or of the wrong shape")
         learner.weights = w.astype(float)
         return learner

@@ -14,6 +14,11 @@ Build an option
 * from integer-indexed tables for discrete worlds: :class:`TabularOption`,
   which also yields the arrays exact option models are computed from.
 
+An option whose policy can be queried for ``π_o(a|s)`` —
+:meth:`Option.action_probabilities`: tabular and primitive options, options built
+with ``probabilities=``, or a policy object with ``action_probabilities(obs)`` —
+can be learnt about off-policy by intra-option learning (:mod:`options.intra`).
+
 A policy may return another :class:`Option` instead of a primitive action:
 options call options; :func:`options.execution.run_option` runs the callee
 to its termination before the caller continues.
@@ -42,18 +47,22 @@ class Option:
         termination: ``obs -> probability of stopping``; ``None`` means never
             (then a ``time_limit`` or the episode's end stops the option).
         time_limit: most primitive steps per execution, ``None`` for no limit.
+        probabilities: ``obs -> float[n_actions]``, the policy's ``π_o(·|obs)`` (optional; lets
+            intra-option learners update this option from steps it did not take).
     """
 
     def __init__(self, name: str, policy: Callable[[Any], Any] | Any = None,
                  initiation: Callable[[Any], bool] | None = None,
                  termination: Callable[[Any], float] | None = None,
-                 time_limit: int | None = None):
+                 time_limit: int | None = None,
+                 probabilities: Callable[[Any], np.ndarray] | None = None):
         if time_limit is not None and (int(time_limit) != time_limit or time_limit < 1):
             raise ValueError(f"option {name!r}: time_limit must be a positive integer, got {time_limit!r}")
         self.name = str(name)
         self._policy = policy
         self._initiation = initiation
         self._termination = termination
+        self._probabilities = probabilities
         self.time_limit = None if time_limit is None else int(time_limit)
 
     @classmethod
@@ -90,6 +99,18 @@ class Option:
         act = getattr(p, "act", None)
         return act(obs) if act is not None else p(obs)
 
+    def action_probabilities(self, obs: Any, n_actions: int) -> np.ndarray:
+        """``π_o(·|obs)`` as ``float[n_actions]``; ``NotImplementedError`` naming the option if it cannot be queried."""
+        query = self._probabilities or getattr(self._policy, "action_probabilities", None)
+        if query is None:
+            raise NotImplementedError(f"option {self.name!r} cannot be queried for π_o(a|s): build it with "
+                                      "probabilities=obs->float[n_actions], or give its policy an "
+                                      "action_probabilities(obs) method")
+        p = np.asarray(query(obs), dtype=float).ravel()
+        if p.shape != (n_actions,):
+            raise ValueError(f"option {self.name!r}: action probabilities of shape {p.shape}, expected ({n_actions},)")
+        return p
+
     def reset(self, obs: Any) -> None:
         """Called when an execution starts (resets a skill's internal state)."""
         reset = getattr(self._policy, "reset", None)
@@ -122,6 +143,12 @@ class PrimitiveOption(Option):
 
     def termination(self, obs: Any) -> float:
         return 1.0
+
+    def action_probabilities(self, obs: Any, n_actions: int) -> np.ndarray:
+        """One-hot on the option's action (an integer action of a ``Discrete`` space)."""
+        p = np.zeros(n_actions)
+        p[int(self.action)] = 1.0
+        return p
 
 
 class TabularOption(Option):
@@ -192,6 +219,10 @@ class TabularOption(Option):
         ok = self.actions >= 0
         probs[np.flatnonzero(ok), self.actions[ok]] = 1.0
         return probs
+
+    def action_probabilities(self, obs: int, n_actions: int) -> np.ndarray:
+        """``π_o(·|obs)``: a row of :meth:`action_probs`."""
+        return self.action_probs(n_actions)[int(obs)]
 
     @classmethod
     def primitive(cls, action: int, n_states: int, name: str | None = None) -> TabularOption:

@@ -4,6 +4,8 @@ import networkx as nx
 import numpy as np
 import pytest
 
+from options.checkpoint import CheckpointError
+from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient, SoftmaxOptionPolicy, policy_values
 from options.hallway import hallway_options
 from options.models import TabularMDP, option_models, primitive_options, smdp_value_iteration
@@ -112,7 +114,7 @@ def test_policy_gradient_over_options_learns_a_near_optimal_policy(linear):
                                        baseline=MonteCarlo(Tabular(n), alpha=0.1), seed=0)
     v_star = V[TWO_ROOMS.index[START]]
     before = start_value(learner, options, models, mdp)
-    history = learner.learn(env, options, 300, GAMMA, seed=0)
+    history = learner.learn(OptionsEnv(env, options, GAMMA), total_episodes=300).episode_stats
     after = start_value(learner, options, models, mdp)
     assert before < 0.1 * v_star
     assert after > 0.8 * v_star
@@ -126,7 +128,7 @@ def test_same_seed_same_parameters_and_save_load_round_trip(tmp_path):
     thetas = []
     for _ in range(2):
         learner = OptionPolicyGradient(len(options), n_states=n, alpha=0.5, baseline=MonteCarlo(Tabular(n)), seed=3)
-        learner.learn(env, options, 20, GAMMA, seed=3)
+        learner.learn(OptionsEnv(env, options, GAMMA), total_episodes=20)
         thetas.append(learner.policy.theta.copy())
     np.testing.assert_array_equal(thetas[0], thetas[1])
     path = learner.save(tmp_path / "pg")
@@ -137,11 +139,12 @@ def test_same_seed_same_parameters_and_save_load_round_trip(tmp_path):
     for s in range(n):
         if init[s].any():
             assert loaded.predict(s, init[s]) == learner.predict(s, init[s])
+            assert loaded.predict(s, init[s])[1] is None
 
     lin = OptionPolicyGradient(len(options), features=row_col_features, n_features=11, seed=1)
     lin.policy.theta[:] = np.random.default_rng(1).normal(size=lin.policy.theta.shape)
     path = lin.save(tmp_path / "pg_linear")
-    with pytest.raises(ValueError, match="features"):
+    with pytest.raises(CheckpointError, match="features"):
         OptionPolicyGradient.load(path)
     again = OptionPolicyGradient.load(path, features=row_col_features)
     np.testing.assert_allclose(again.policy.probs(5), lin.policy.probs(5))

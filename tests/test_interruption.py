@@ -67,9 +67,8 @@ def test_monte_carlo_returns_agree_with_the_exact_values_and_interruption_is_not
     n = 1500
     stats = {}
     for interrupt, exact in ((False, V[s]), (True, V_int[s])):
-        env.reset(seed=11)
-        rng = np.random.default_rng(11)
-        episodes = [run_episode(env, rule, GAMMA, rng, interrupt=interrupt, max_steps=2000) for _ in range(n)]
+        episodes = [run_episode(env, rule, GAMMA, interrupt=interrupt, seed=11 if i == 0 else None, max_steps=2000)
+                    for i in range(n)]
         returns = np.array([e["return"] for e in episodes])
         mean, se = returns.mean(), returns.std(ddof=1) / np.sqrt(n)
         assert abs(mean - exact) < 4.5 * se, (interrupt, mean, exact, se)
@@ -99,9 +98,10 @@ def test_run_with_interruption_stops_when_another_option_is_better():
     obs, _ = env.reset(seed=0)
     res = run_with_interruption(env, obs, 0, rule, GAMMA, np.random.default_rng(0))
     assert res.interrupted and res.transition.k == 1 and res.next_obs == 1
-    obs, _ = env.reset(seed=0)
-    stats = run_episode(env, rule, GAMMA, np.random.default_rng(0), interrupt=False, obs=obs)
+    stats = run_episode(env, rule, GAMMA, interrupt=False, seed=0)
     assert stats["decisions"] == 1 and stats["steps"] == 3 and stats["interruptions"] == 0
+    stats = run_episode(env, rule, GAMMA, interrupt=True, seed=0)
+    assert stats["decisions"] == 3 and stats["steps"] == 3 and stats["interruptions"] == 1   # walk, other, other
 
 
 def test_bad_q_shape_is_refused():

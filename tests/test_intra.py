@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from options.checkpoint import CheckpointError
+from options.env import OptionsEnv
 from options.execution import run_option
 from options.hallway import hallway_options
 from options.intra import IntraOptionModelLearner, IntraOptionQLearning, SMDPModelLearner, StepSize
@@ -49,7 +50,7 @@ def test_intra_option_q_from_random_actions_converges_exactly_with_deterministic
         options += primitive_options(FOUR_ROOMS.n_cells, 4)
     mdp, env, _, Q = truth(FOUR_ROOMS, goal, 0.0, options)
     learner = IntraOptionQLearning(options, 4, alpha=0.5, seed=0)
-    learner.learn(env, 30_000, gamma=GAMMA, seed=0)
+    learner.learn_from_behaviour(env, 30_000, gamma=GAMMA, seed=0)
     ok = live_entries(mdp, Q)
     np.testing.assert_allclose(learner.q[ok], Q[ok], atol=1e-10)
     np.testing.assert_array_equal(np.isfinite(learner.values()), np.isfinite(Q))
@@ -60,7 +61,7 @@ def test_intra_option_q_converges_with_slippery_moves():
     options = hallway_options(FOUR_ROOMS)
     mdp, env, _, Q = truth(FOUR_ROOMS, G1, 1 / 3, options)
     learner = IntraOptionQLearning(options, 4, alpha=1.0, power=0.8, seed=0)
-    learner.learn(env, 300_000, gamma=GAMMA, seed=0)
+    learner.learn_from_behaviour(env, 300_000, gamma=GAMMA, seed=0)
     ok = live_entries(mdp, Q)
     err = learner.q[ok] - Q[ok]
     assert np.sqrt(np.mean(err ** 2)) < 0.015
@@ -83,7 +84,7 @@ def test_stochastic_options_weighted_by_policy_probability_converge():
     mdp, env, _, Q = truth(TWO_ROOMS, (3, 7), 0.0, options + primitive_options(TWO_ROOMS.n_cells, 4))
     learner = IntraOptionQLearning(options + primitive_options(TWO_ROOMS.n_cells, 4), 4, alpha=1.0, power=0.7,
                                    seed=1)
-    learner.learn(env, 40_000, gamma=GAMMA, seed=1)
+    learner.learn_from_behaviour(env, 40_000, gamma=GAMMA, seed=1)
     ok = live_entries(mdp, Q)
     assert np.abs(learner.q[ok] - Q[ok]).max() < 0.03
 
@@ -99,7 +100,7 @@ def test_stochastic_options_with_importance_weights_from_a_biased_behaviour():
         return int(np.searchsorted(cdf, rng.random(), side="right"))
     behaviour.probability = lambda obs, a: mu[a]
     learner = IntraOptionQLearning(options, 4, alpha=0.5, power=0.7, seed=2)
-    learner.learn(env, 60_000, behaviour=behaviour, gamma=GAMMA, seed=2)
+    learner.learn_from_behaviour(env, 60_000, behaviour=behaviour, gamma=GAMMA, seed=2)
     ok = live_entries(mdp, Q)
     assert np.abs(learner.q[ok] - Q[ok]).max() < 0.03
 
@@ -133,7 +134,7 @@ def test_intra_option_model_learning_converges_to_exact_models():
     options = hallway_options(FOUR_ROOMS)
     mdp, env, models, _ = truth(FOUR_ROOMS, G2, 0.0, options)
     learner = IntraOptionModelLearner(options, 4, alpha=0.5, seed=0)
-    learner.learn(env, 30_000, gamma=GAMMA, seed=0)
+    learner.learn_from_behaviour(env, 30_000, gamma=GAMMA, seed=0)
     learned = learner.models()
     for o in range(len(options)):
         rows = options[o].init & ~mdp.terminal
@@ -154,7 +155,7 @@ def test_intra_option_model_learning_converges_with_slippery_moves():
 
     def record(step, learner):
         errors.append(np.sqrt(np.mean((learner.M - models.M)[rows] ** 2)))
-    learner.learn(env, 200_000, gamma=GAMMA, seed=0, callback=record, callback_every=20_000)
+    learner.learn_from_behaviour(env, 200_000, gamma=GAMMA, seed=0, callback=record, callback_every=20_000)
     assert errors[-1] < 0.5 * errors[0]
     assert np.sqrt(np.mean((learner.R - models.R)[rows] ** 2)) < 0.025
     assert np.abs(learner.M - models.M)[rows].max() < 0.12
@@ -214,11 +215,11 @@ def test_same_seed_same_table_and_save_load_round_trip(tmp_path):
     runs = []
     for _ in range(2):
         learner = IntraOptionQLearning(options, 4, alpha=0.2, epsilon=0.05, seed=7)
-        learner.learn(env, 3000, gamma=GAMMA, seed=7)
+        learner.learn_from_behaviour(env, 3000, gamma=GAMMA, seed=7)
         runs.append(learner)
     np.testing.assert_array_equal(runs[0].q, runs[1].q)
     path = runs[0].save(tmp_path / "intra")
-    loaded = IntraOptionQLearning.load(path, options)
+    loaded = IntraOptionQLearning.load(path, options=options)
     np.testing.assert_array_equal(loaded.q, runs[0].q)
     assert loaded.config == runs[0].config
     for s in range(FOUR_ROOMS.n_cells):
@@ -226,7 +227,36 @@ def test_same_seed_same_table_and_save_load_round_trip(tmp_path):
             assert loaded.predict(s) == runs[0].predict(s)
     assert [loaded.act(s) for s in range(20)] == [runs[0].act(s) for s in range(20)]  # generator state kept
     with pytest.raises(CheckpointError, match="saved for options"):
-        IntraOptionQLearning.load(path, options[::-1])
+        IntraOptionQLearning.load(path, options=options[::-1])
+
+
+def test_any_option_that_can_be_queried_for_its_action_probabilities_learns_like_its_table():
+    """Hallway options rebuilt from callables (with ``probabilities=``) give the tabular learner's numbers."""
+    tables = hallway_options(FOUR_ROOMS)
+    generic = [Option(o.name, policy=o.policy, initiation=o.initiation, termination=o.termination,
+                      probabilities=lambda s, o=o: o.action_probabilities(s, 4)) for o in tables]
+    env = GridWorld(start=None, slip=0.0)
+    a = IntraOptionQLearning(tables, 4, alpha=0.5, seed=0).learn_from_behaviour(env, 5_000, gamma=GAMMA, seed=0)
+    b = IntraOptionQLearning(generic, 4, alpha=0.5, seed=0, n_states=FOUR_ROOMS.n_cells)
+    b.learn_from_behaviour(GridWorld(start=None, slip=0.0), 5_000, gamma=GAMMA, seed=0)
+    np.testing.assert_array_equal(a.q, b.q)
+    assert a.q.any()
+
+
+def test_learn_executes_options_and_learns_about_every_consistent_one():
+    """The protocol's ``learn`` runs options on an OptionsEnv and updates every option consistent with each step."""
+    options = hallway_options(FOUR_ROOMS) + primitive_options(FOUR_ROOMS.n_cells, 4)
+    env = OptionsEnv(GridWorld(start=None, slip=0.0), options, GAMMA)
+    learner = IntraOptionQLearning(options, 4, alpha=0.5, epsilon=0.3, seed=1).learn(env, total_steps=20_000)
+    assert learner.num_timesteps == 20_000 and sum(s["steps"] for s in learner.episode_stats) == 20_000
+    assert learner.counts.sum() > 1.5 * 20_000   # a step updates every consistent option, not only the running one
+    mdp = TabularMDP.from_env(GridWorld(start=None, slip=0.0))
+    models = option_models(mdp, options, GAMMA)
+    V, _ = smdp_value_iteration(models, mdp.terminal, tol=1e-14)
+    Q = models.q_values(V)
+    learnt = learner.counts >= 100               # deterministic moves, α = 1/2: well-visited entries are exact
+    assert learnt.sum() >= 50
+    np.testing.assert_allclose(learner.q[learnt], Q[learnt], atol=1e-9)
 
 
 def test_bad_input_raises_specific_errors():
@@ -236,8 +266,10 @@ def test_bad_input_raises_specific_errors():
         learner.update(Transition.from_rewards(0, 0, [0.0, 0.0], 1, GAMMA))
     with pytest.raises(ValueError, match="action 7"):
         learner.update(Transition.step(0, 7, 0.0, 1, GAMMA))
-    with pytest.raises(TypeError, match="TabularOption"):
+    with pytest.raises(ValueError, match="n_states is needed"):
         IntraOptionQLearning([Option("callable", policy=lambda s: 0)], 4)
+    with pytest.raises(NotImplementedError, match="option 'callable' cannot be queried"):
+        IntraOptionQLearning([Option("callable", policy=lambda s: 0)], 4, n_states=3)
     with pytest.raises(ValueError, match="alpha"):
         StepSize(alpha=0.0)
     with pytest.raises(ValueError, match="option index"):
@@ -245,7 +277,7 @@ def test_bad_input_raises_specific_errors():
 
 
 def test_intra_option_value_error_figure_falls_with_more_steps():
-    from examples.option_learning import intra_option_value_error
+    from skillworks.experiments.option_learning import intra_option_value_error
     short = intra_option_value_error(steps=2_000, seed=0)
     longer = intra_option_value_error(steps=20_000, seed=0)
     assert 0.0 < longer < short
@@ -263,9 +295,10 @@ def test_same_numbers_in_a_new_process_with_any_pythonhashseed():
             "from options.gradient import OptionPolicyGradient; from options.values import MonteCarlo, Tabular;"
             "from worlds.grid import GridWorld; from worlds.layouts import FOUR_ROOMS;"
             "o = hallway_options(FOUR_ROOMS); env = GridWorld(start=None);"
-            "l = IntraOptionQLearning(o, 4, alpha=0.3, seed=4).learn(env, 5000, 0.9, seed=4);"
+            "l = IntraOptionQLearning(o, 4, alpha=0.3, seed=4).learn_from_behaviour(env, 5000, 0.9, seed=4);"
             "pg = OptionPolicyGradient(8, n_states=104, baseline=MonteCarlo(Tabular(104)), seed=4);"
-            "pg.learn(GridWorld(slip=1/3, max_episode_steps=300), o, 3, 0.9, seed=4);"
+            "from options.env import OptionsEnv;"
+            "pg.learn(OptionsEnv(GridWorld(slip=1/3, max_episode_steps=300), o, 0.9), total_episodes=3);"
             "print(repr(float(l.q.sum())), repr(float((pg.policy.theta ** 2).sum())))")
     outs = set()
     for hashseed in ("1", "999"):

@@ -1,9 +1,12 @@
 """Q-learning, SMDP Q-learning, SARSA and selection rules against exact solutions."""
 
+import gymnasium as gym
 import numpy as np
 import pytest
 
+import worlds  # noqa: F401  (registers the worlds)
 from options.checkpoint import CheckpointError
+from options.env import OptionsEnv
 from options.hallway import hallway_options
 from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, greedy
 from options.models import option_models, primitive_options, smdp_value_iteration, value_iteration
@@ -69,7 +72,7 @@ def test_smdp_q_learning_with_options_converges_to_exact_option_values(make_grid
     V, _ = smdp_value_iteration(models, env.mdp().terminal, tol=1e-14)
     Q_star = models.q_values(V)
     learner = QLearning(ROOMS.n_cells, len(options), alpha=0.5, epsilon=1.0, seed=3)
-    learner.learn(env, options, n_episodes=400, gamma=gamma, seed=4)
+    learner.learn(OptionsEnv(env, options, gamma), total_episodes=400)
     visited = np.isfinite(Q_star) & (learner.q != 0)
     start = ROOMS.index[ROOMS.named_cell("S")]
     np.testing.assert_allclose(learner.q[start][np.isfinite(Q_star[start])], Q_star[start][np.isfinite(Q_star[start])],
@@ -143,5 +146,11 @@ def test_bad_arguments():
         Softmax(0.0)
     with pytest.raises(ValueError, match="not an integer"):
         QLearning(3, 2).act(7)
-    with pytest.raises(ValueError, match="2 options for a table with 3 columns"):
-        QLearning(3, 3).learn(None, [Option.primitive(0), Option.primitive(1)], 1, 0.9)
+    with pytest.raises(ValueError, match="built for 3 options, the env has 2"):
+        QLearning(3, 3).learn(OptionsEnv(gym.make("worlds/GridFourRooms-v0"), [Option.primitive(0), Option.primitive(1)],
+                                         0.9), total_episodes=1)
+    with pytest.raises(TypeError, match="learns on an options.env.OptionsEnv"):
+        QLearning(3, 3).learn(gym.make("worlds/GridFourRooms-v0"), total_episodes=1)
+    with pytest.raises(ValueError, match="total_steps or total_episodes"):
+        QLearning(3, 2).learn(OptionsEnv(gym.make("worlds/GridFourRooms-v0"), [Option.primitive(0), Option.primitive(1)],
+                                         0.9))

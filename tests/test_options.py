@@ -1,9 +1,9 @@
-"""Options, hallway options and call-and-return execution (SMDP semantics of spec §2)."""
+"""Options, hallway options and call-and-return execution (SMDP semantics of the one transition type)."""
 
 import numpy as np
 import pytest
 
-from options.execution import run_option
+from options.execution import RunawayOptionError, run_option
 from options.hallway import hallway_options
 from options.option import InitiationError, Option, TabularOption, initiation_mask
 from worlds.layout import Layout
@@ -33,6 +33,31 @@ def test_smdp_transition_discount_is_gamma_to_k_with_discounted_rewards(make_gri
     assert t.reward == pytest.approx(0.5 * (1 + GAMMA + GAMMA ** 2))
     assert t.next_obs == CORRIDOR.index[(1, 4)] and not t.terminated
     assert [s.discount for s in res.trace] == [GAMMA] * 3
+
+
+def test_a_step_budget_truncates_but_a_time_limit_terminates_the_option(make_grid_env):
+    env = make_grid_env(CORRIDOR, CORRIDOR.named_cell("G"), (1, 1))
+    obs, _ = env.reset(seed=0)
+    cut = run_option(env, obs, right_option(time_limit=3), GAMMA, np.random.default_rng(0), max_steps=2).transition
+    assert cut.k == 2 and cut.truncated and not cut.terminated and cut.discount == pytest.approx(GAMMA ** 2)
+    obs, _ = env.reset(seed=0)
+    own = run_option(env, obs, right_option(time_limit=2), GAMMA, np.random.default_rng(0)).transition
+    assert own.k == 2 and not own.truncated and not own.terminated
+
+
+def test_the_safety_cap_names_the_option_also_when_it_is_called_by_another(make_grid_env):
+    env = make_grid_env(CORRIDOR, CORRIDOR.named_cell("G"), (1, 1))
+    env.terminal[:] = False
+    wall = Option("into the wall", policy=lambda s: 2)                      # left at the west wall: stays put
+    outer = Option("caller", policy=lambda s: wall)
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(RunawayOptionError, match="option 'into the wall' ran 50 primitive steps"):
+        run_option(env, obs, outer, GAMMA, np.random.default_rng(0), max_option_steps=50)
+    obs, _ = env.reset(seed=0)
+    res = run_option(env, obs, wall, GAMMA, np.random.default_rng(0), max_steps=20_000, max_option_steps=None)
+    assert res.transition.k == 20_000 and res.transition.truncated          # None: the caller meant it
+    with pytest.raises(ValueError, match="max_option_steps"):
+        run_option(env, obs, wall, GAMMA, np.random.default_rng(0), max_option_steps=0)
 
 
 def test_option_ending_the_episode_delivers_goal_reward_with_discount_zero(make_grid_env):

@@ -1,4 +1,4 @@
-"""OptionsEnv: SMDP transitions against hand computations on a chain, check_env, masks, SB3 learners on it."""
+"""OptionsEnv: SMDP transitions against hand computations on a chain, check_env, masks, learners on it."""
 
 from __future__ import annotations
 
@@ -8,9 +8,12 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from options.abstraction import OneHot, RBFFeatures, RoomAbstraction
-from options.env import OptionsEnv, run_high_level
+from options.checkpoint import CheckpointError
+from options.env import OptionsEnv
+from options.execution import RunawayOptionError
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.option import InitiationError, Option
+from options.smdp import evaluate
 from options.regions import hallway_regions, predicate
 from worlds.layouts import FOUR_ROOMS as L
 
@@ -77,6 +80,60 @@ def test_step_returns_the_smdp_transition_of_spec_2():
     assert info["steps"] == 9 and not info["action_mask"].any()
 
 
+def test_the_env_exposes_the_exact_transition_and_the_primitive_trace():
+    env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
+    env.reset(seed=0)
+    env.step(0)
+    env.step(0)
+    env.step(0)                                              # 6 -> 9, reward 1 on the 3rd primitive step
+    t = env.transition
+    assert (t.obs, t.action, t.next_obs, t.k, t.terminated, t.truncated) == (6, 0, 9, 3, True, False)
+    assert np.isclose(t.reward, GAMMA ** 2) and t.discount == 0.0
+    assert [int(s.obs[0]) for s in env.trace] == [6, 7, 8]   # world observations, one per primitive step
+    assert [s.reward for s in env.trace] == [0.0, 0.0, 1.0] and env.trace[-1].terminated
+
+
+def test_rejected_option_leaves_a_zero_step_transition():
+    env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
+    env.reset(seed=0)
+    env.step(1)                                              # 'left 1' cannot start at 0
+    t = env.transition
+    assert (t.obs, t.next_obs, t.k, t.discount, t.reward) == (0, 0, 0, 1.0, 0.0) and env.trace == []
+
+
+def test_execute_budget_cuts_the_option_and_truncates():
+    env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.execute(0, max_steps=2)  # 'right to x3' needs 3 steps
+    assert obs == 2 and trunc and not term and env.transition.k == 2 and env.transition.truncated
+    assert np.isclose(env.transition.discount, GAMMA ** 2)   # a cut is not a termination: it bootstraps
+    with pytest.raises(ValueError, match="max_steps"):
+        env.execute(0, max_steps=0)
+
+
+def test_a_never_terminating_option_raises_the_cap_error_naming_it():
+    forever = Option("pace forever", lambda o: int(o[0]) % 2)        # right at even, left at odd: never ends
+    env = OptionsEnv(Chain(), [forever], GAMMA, max_option_steps=500)
+    world = env.env
+    world.step = lambda a, step=world.step: step(a)[:3] + (False, {})  # no time limit either
+    env.reset(seed=0)
+    with pytest.raises(RunawayOptionError, match=r"option 'pace forever' ran 500 primitive steps.*max_option_steps=500"):
+        env.step(0)
+    env = OptionsEnv(Chain(), [forever], GAMMA)                        # the default cap
+    env.env.step = world.step
+    env.reset(seed=0)
+    with pytest.raises(RunawayOptionError, match="max_option_steps=10000"):
+        env.step(0)
+
+
+def test_option_terminations_draw_from_a_stream_apart_from_the_world():
+    """``reset(seed=s)`` seeds the world with ``s`` and the termination generator with ``[s, 1]``."""
+    env = OptionsEnv(Chain(), chain_options(), GAMMA)
+    env.reset(seed=7)
+    assert env.np_random.random() == np.random.default_rng([7, 1]).random()
+    assert env.env.np_random.random() == np.random.default_rng(7).random()
+
+
 def test_sum_reward_and_truncation_by_decisions_and_steps():
     env = OptionsEnv(Chain(), chain_options(), GAMMA, reward="sum", max_decisions=2)
     env.reset(seed=0)
@@ -108,6 +165,7 @@ def test_invalid_options_are_ignored_or_raise():
     ({"reward": "mean"}, "reward"),
     ({"invalid_action": "skip"}, "invalid_action"),
     ({"max_decisions": 0}, "max_decisions"),
+    ({"max_option_steps": 0}, "max_option_steps"),
     ({"observation": lambda o: o}, "observation_space"),
 ])
 def test_bad_arguments(kwargs, match):
@@ -119,8 +177,7 @@ def test_bad_arguments(kwargs, match):
 def test_smdp_q_learning_through_the_env_reaches_the_exact_option_values():
     """Deterministic chain, α = 1, ε = 1: Q converges to Q* of the options, computed by hand."""
     env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
-    q = QLearning(10, 3, alpha=1.0, epsilon=1.0, seed=0)
-    run_high_level(env, q, 300, seed=0)
+    q = QLearning(10, 3, alpha=1.0, epsilon=1.0, seed=0).learn(env, total_episodes=300)
     v = {9: 0.0}                                             # V*(s): reward 1 on entering 9, γ per step
     for s in range(8, -1, -1):
         v[s] = GAMMA ** (9 - s - 1)
@@ -130,14 +187,14 @@ def test_smdp_q_learning_through_the_env_reaches_the_exact_option_values():
         assert np.isclose(q.q[s, 2], v[s]), s
         if s > 0:
             assert np.isclose(q.q[s, 1], GAMMA * v[s - 1]), s
-    ev = run_high_level(env, q, 3, learn=False, deterministic=True)
+    ev = evaluate(q, env, 3, deterministic=True)
     assert all(e["success"] for e in ev) and ev[0]["steps"] == 9
 
 
 def test_sarsa_runs_through_the_env():
     env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
-    hist = run_high_level(env, SARSA(10, 3, alpha=0.5, epsilon=0.1, seed=1), 30, seed=1)
-    assert hist[-1]["success"]
+    hist = SARSA(10, 3, alpha=0.5, epsilon=0.1, seed=1).learn(env, total_episodes=30).episode_stats
+    assert len(hist) == 30 and hist[-1]["success"]
 
 
 def test_linear_q_with_one_hot_features_is_the_tabular_learner(tmp_path):
@@ -146,15 +203,15 @@ def test_linear_q_with_one_hot_features_is_the_tabular_learner(tmp_path):
     tab = QLearning(10, 3, alpha=0.3, epsilon=0.2, seed=4)
     onehot = OneHot(_Index())
     lin = LinearQLearning(onehot, 10, 3, alpha=0.3, epsilon=0.2, seed=4)
-    ha = run_high_level(env_a, tab, 40, seed=2)
-    hb = run_high_level(env_b, lin, 40, seed=2)
+    ha = tab.learn(env_a, total_episodes=40).episode_stats
+    hb = lin.learn(env_b, total_episodes=40).episode_stats
     assert [h["steps"] for h in ha] == [h["steps"] for h in hb]
     assert np.allclose(tab.q, lin.weights)
     path = lin.save(tmp_path / "lin")
     back = LinearQLearning.load(path, features=onehot)
     assert np.array_equal(back.weights, lin.weights)
     assert [back.act(s) for s in range(10)] == [lin.act(s) for s in range(10)]
-    with pytest.raises(ValueError, match="needs features"):
+    with pytest.raises(CheckpointError, match="needs features"):
         LinearQLearning.load(path)
 
 

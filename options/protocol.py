@@ -1,0 +1,284 @@
+"""The one learner protocol of Skillworks: verbs, shapes, statistics and the save/load base.
+
+Every learner — tabular or neural, primitive-level or option-level — is a
+:class:`Learner` and speaks the same verbs (those of stable-baselines3, extended
+by masks)::
+
+    learner.learn(env, total_steps=None, total_episodes=None, callback=None, progress_bar=False) -> learner
+    learner.predict(obs, mask=None, deterministic=True) -> (action, state)
+    learner.save(path);  Class.load(path, **code) -> learner
+
+* ``learn`` runs until ``total_steps`` primitive steps or ``total_episodes``
+  episodes have passed (whichever comes first; at least one must be given).  The
+  last episode is cut (``truncated``) when the step budget runs out inside it.  An
+  option-level learner's ``env`` is an :class:`options.env.OptionsEnv`: its actions
+  are options.  ``learn`` may be called again to continue learning.
+* ``predict`` returns ``(action, state)``: ``state`` is ``None`` for memoryless
+  learners and the running option for call-and-return ones (option-critic), which
+  take it back through the keyword ``state=``.  ``mask`` (``bool[n]``) restricts the
+  choice to the allowed actions or options; a learner whose actions cannot be
+  masked (continuous ones) raises ``ValueError`` when given one.
+* ``callback(stats)`` is called after every episode with that episode's
+  statistics; returning ``False`` (and only ``False``) stops ``learn`` at once.
+* Per-episode statistics are dictionaries with at least the keys of
+  :data:`STATS_KEYS`: ``steps`` (primitive steps), ``decisions`` (option choices;
+  equal to ``steps`` for primitive learners), ``return`` (discounted), ``success``
+  (the episode terminated, i.e. reached its goal) and ``truncated``.  They
+  accumulate in ``learner.episode_stats`` over every ``learn`` call.
+* ``save`` writes the :mod:`options.checkpoint` format: ``kind``, ``version``, the
+  learner's configuration and arrays, its generator states and counters, so that a
+  loaded learner predicts identically and continues learning identically.  Every
+  failure to load is a :class:`~options.checkpoint.CheckpointError`.  Code (feature
+  maps, options) is not saved: pass it again to ``load`` as keywords.
+
+Generators: a learner owns one ``numpy.random.Generator`` seeded by its ``seed``;
+the first episode of its life resets the world with ``reset(seed=seed)``, later
+episodes continue the world's own generator.  :class:`options.env.OptionsEnv`
+draws option terminations from a generator of its own, derived from the reset seed.
+
+Concrete subclasses register themselves (:func:`registered`); the conformance
+test loops over that registry, so a learner added without a conformance case fails it.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, ClassVar, TypedDict
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from . import checkpoint
+
+__all__ = [
+    "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered",
+    "optimizer_state", "load_optimizer_state",
+]
+
+STATS_KEYS = ("steps", "decisions", "return", "success", "truncated")
+
+
+EpisodeStats = TypedDict("EpisodeStats", {"steps": int, "decisions": int, "return": float, "success": bool,
+                                           "truncated": bool})
+"""The statistics every learner reports for every episode (more keys may follow)."""
+
+
+Callback = Callable[[dict[str, Any]], "bool | None"]
+"""``callback(stats) -> bool | None``: called after each episode; ``False`` stops learning."""
+
+
+def episode_stats(steps: int, decisions: int, ret: float, success: bool, truncated: bool,
+                  **extra: Any) -> dict[str, Any]:
+    """The per-episode statistics dictionary (keys :data:`STATS_KEYS`, then ``extra``)."""
+    return {"steps": int(steps), "decisions": int(decisions), "return": float(ret), "success": bool(success),
+            "truncated": bool(truncated), **extra}
+
+
+def _count(name: str, value: Any) -> int | None:
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
+    return int(value)
+
+
+class Budget:
+    """What ``learn`` may still spend: ``total_steps`` primitive steps and/or ``total_episodes`` episodes."""
+
+    def __init__(self, total_steps: int | None = None, total_episodes: int | None = None):
+        self.total_steps = _count("total_steps", total_steps)
+        self.total_episodes = _count("total_episodes", total_episodes)
+        if self.total_steps is None and self.total_episodes is None:
+            raise ValueError("learn needs total_steps or total_episodes (a positive integer)")
+        self.steps = 0
+        self.episodes = 0
+
+    @property
+    def steps_left(self) -> int | None:
+        """Primitive steps left, ``None`` without a step budget."""
+        return None if self.total_steps is None else self.total_steps - self.steps
+
+    @property
+    def spent(self) -> bool:
+        return ((self.total_steps is not None and self.steps >= self.total_steps)
+                or (self.total_episodes is not None and self.episodes >= self.total_episodes))
+
+    def add(self, steps: int, episodes: int = 1) -> None:
+        self.steps += int(steps)
+        self.episodes += int(episodes)
+
+    def progress_bar(self, enabled: bool, desc: str):
+        """A tqdm bar over the tighter budget (episodes when both are given)."""
+        unit = "episode" if self.total_episodes is not None else "step"
+        total = self.total_episodes if self.total_episodes is not None else self.total_steps
+        return tqdm(total=total, disable=not enabled, desc=desc, unit=unit, leave=False)
+
+    def advance(self, bar, steps: int, episodes: int = 1) -> None:
+        """:meth:`add`, and move ``bar`` by the same amount in its unit."""
+        self.add(steps, episodes)
+        bar.update(episodes if self.total_episodes is not None else steps)
+
+
+_REGISTRY: dict[str, type[Learner]] = {}
+
+
+def registered() -> dict[str, type[Learner]]:
+    """Every concrete learner class imported so far, by qualified name (``module.Class``)."""
+    return dict(sorted(_REGISTRY.items()))
+
+
+class Learner(ABC):
+    """The base of every learner: the shared verbs, statistics, callback rule and save/load.
+
+    Subclasses set ``kind`` (the checkpoint kind) and ``version``, and implement
+    :meth:`learn`, :meth:`predict`, :meth:`_get_state` and :meth:`_from_state`.
+    They call :meth:`_init_protocol` in ``__init__``.
+    """
+
+    kind: ClassVar[str] = ""
+    version: ClassVar[int] = 1
+
+    episode_stats: list[dict[str, Any]]
+    num_timesteps: int
+    num_episodes: int
+
+    def __init_subclass__(cls, **kwargs: Any):
+        super().__init_subclass__(**kwargs)
+        abstract = any(getattr(getattr(cls, name, None), "__isabstractmethod__", False) for name in dir(cls))
+        if not abstract and not cls.__name__.startswith("_"):
+            if not cls.kind:
+                raise TypeError(f"learner {cls.__name__} needs a checkpoint kind")
+            _REGISTRY[f"{cls.__module__}.{cls.__qualname__}"] = cls
+
+    def _init_protocol(self, seed: int | None) -> None:
+        """Counters, statistics and the learner's generator (``self.rng``, seeded by ``seed``)."""
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
+            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
+        self.seed = None if seed is None else int(seed)
+        self.rng = np.random.default_rng(self.seed)
+        self.episode_stats = []
+        self.num_timesteps = 0
+        self.num_episodes = 0
+
+    # ------------------------------------------------------------------ verbs
+    @abstractmethod
+    def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
+              callback: Callback | None = None, progress_bar: bool = False) -> Learner:
+        """Learn on ``env`` until the budget is spent or ``callback`` returns ``False``; return ``self``."""
+
+    @abstractmethod
+    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[Any, Any]:
+        """``(action, state)`` for ``obs`` (see the module docstring)."""
+
+    def _reset_seed(self) -> int | None:
+        """The seed of the next world reset: the learner's seed for its first episode, then ``None``."""
+        return self.seed if self.num_episodes == 0 else None
+
+    def _finish_episode(self, stats: dict[str, Any], callback: Callback | None) -> bool:
+        """Record an episode's statistics; ``True`` if ``callback`` asks to stop (returns ``False``)."""
+        self.episode_stats.append(stats)
+        self.num_timesteps += int(stats["steps"])
+        self.num_episodes += 1
+        return callback is not None and callback(stats) is False
+
+    # ------------------------------------------------------------------ save / load
+    @abstractmethod
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """``(config, arrays)``: everything :meth:`_from_state` needs besides code."""
+
+    @classmethod
+    @abstractmethod
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> Learner:
+        """Rebuild a learner from :meth:`_get_state`'s output (and the code passed to :meth:`load`)."""
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write the learner to ``path`` (``.npz`` appended if missing); returns the file written."""
+        config, arrays = self._get_state()
+        config = dict(config) | {"__protocol__": {
+            "seed": self.seed, "rng_state": _jsonable_state(self.rng.bit_generator.state),
+            "num_timesteps": self.num_timesteps, "num_episodes": self.num_episodes,
+            "episode_stats": [_jsonable_stats(s) for s in self.episode_stats]}}
+        return checkpoint.save(path, self.kind, self.version, config, arrays)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike, **code: Any) -> Learner:
+        """A learner saved by :meth:`save`; code it needs (``features=``, ``options=``, ``env=``) as keywords."""
+        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
+        config = dict(meta["config"])
+        try:
+            proto = config.pop("__protocol__")
+            learner = cls._from_state(config, arrays, **code)
+            learner.seed = proto["seed"]
+            learner.rng.bit_generator.state = proto["rng_state"]
+            learner.num_timesteps = int(proto["num_timesteps"])
+            learner.num_episodes = int(proto["num_episodes"])
+            learner.episode_stats = [dict(s) for s in proto["episode_stats"]]
+        except checkpoint.CheckpointError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError, OSError) as e:
+            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.__name__} "
+                                             f"({type(e).__name__}: {e})") from None
+        return learner
+
+
+def _jsonable_state(state: dict[str, Any]) -> dict[str, Any]:
+    return {k: (_jsonable_state(v) if isinstance(v, dict) else int(v) if isinstance(v, np.integer) else v)
+            for k, v in state.items()}
+
+
+def _jsonable_stats(stats: dict[str, Any]) -> dict[str, Any]:
+    out = {}
+    for k, v in stats.items():
+        if isinstance(v, (bool, np.bool_)):
+            out[k] = bool(v)
+        elif isinstance(v, (int, np.integer)):
+            out[k] = int(v)
+        elif isinstance(v, (float, np.floating)):
+            out[k] = float(v) if math.isfinite(v) else str(float(v))
+        elif isinstance(v, (str, type(None))):
+            out[k] = v
+        else:
+            out[k] = repr(v)
+    return out
+
+
+# ---------------------------------------------------------------------- torch optimiser state
+def optimizer_state(optimizer: Any, prefix: str = "optimizer") -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """A torch optimiser's ``state_dict`` as ``(config, arrays)`` for the checkpoint format.
+
+    Tensors of the per-parameter state become arrays ``{prefix}/{param}/{name}``; the
+    parameter groups (plain numbers) go into the JSON config.  Saving this is what makes
+    continued learning after :meth:`Learner.load` identical (Adam's moments and step counts).
+    """
+    sd = optimizer.state_dict()
+    arrays, scalars = {}, {}
+    for pid, st in sd["state"].items():
+        for name, value in st.items():
+            key = f"{prefix}/{pid}/{name}"
+            if hasattr(value, "detach"):
+                arrays[key] = value.detach().cpu().numpy().copy()
+            else:
+                scalars[key] = value
+    return {"param_groups": sd["param_groups"], "scalars": scalars}, arrays
+
+
+def load_optimizer_state(optimizer: Any, config: dict[str, Any], arrays: dict[str, np.ndarray],
+                         prefix: str = "optimizer") -> None:
+    """Inverse of :func:`optimizer_state` into an optimiser built over the same parameters."""
+    import torch
+
+    state: dict[int, dict[str, Any]] = {}
+    for key, value in arrays.items():
+        head, _, rest = key.partition("/")
+        if head != prefix:
+            continue
+        pid, _, name = rest.partition("/")
+        state.setdefault(int(pid), {})[name] = torch.from_numpy(np.array(value))
+    for key, value in config["scalars"].items():
+        _, pid, name = key.split("/", 2)
+        state.setdefault(int(pid), {})[name] = value
+    optimizer.load_state_dict({"state": state, "param_groups": config["param_groups"]})

@@ -1,0 +1,174 @@
+"""What every ``skillworks`` command shares: flags from dataclasses, one-line usage errors, ``--version``.
+
+A command's flags are the fields of a dataclass, read by `tyro <https://brentyi.github.io/tyro/>`_
+(each field's docstring is its help).  :class:`Command` adds the flags common to the
+experiments — ``--out`` (the run folder) and ``--quiet`` — to an experiment's config, whose
+own fields give ``--seed``, ``--seeds`` and the rest.
+
+Every way a command line can be wrong — a value that does not convert, an unknown flag, a
+choice not offered, a config whose ``__post_init__`` rejects it — becomes a
+:class:`UsageError` in :func:`parse`, before anything runs or is written;
+:func:`command_main` prints it as one line, ``<prog>: error: <message>``, on stderr and
+returns exit status 2.  tyro draws its own errors as boxes on stderr: :func:`parse` captures
+them and :func:`tyro_message` reads the message back out of the box.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import re
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Annotated, Any, Callable, Generic, TypeVar
+
+import tyro
+
+from .runs import RunFolderError, default_run_dir
+
+__all__ = ["UsageError", "Command", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
+           "doc_summary"]
+
+T = TypeVar("T")
+
+TYRO_CONFIG = (tyro.conf.FlagCreatePairsOff,)
+"""Booleans become one flag each: ``--quiet`` for a default ``False``, ``--no-gif`` for a default ``True``."""
+
+
+class UsageError(Exception):
+    """A command line that cannot run (its message is one line, without the program name)."""
+
+
+@dataclasses.dataclass
+class Command(Generic[T]):
+    """An experiment's command line: its config's fields, then the flags every experiment has."""
+
+    config: Annotated[T, tyro.conf.arg(name="")]
+    out: Annotated[Path | None, tyro.conf.arg(metavar="DIR")] = None
+    """Run folder (default runs/<command>-<time>); an existing one resumes the run it holds."""
+    quiet: bool = False
+    """No progress bars."""
+
+
+def version_line() -> str:
+    """``skillworks <version>`` of the installed distribution."""
+    try:
+        return f"skillworks {metadata.version('skillworks')}"
+    except metadata.PackageNotFoundError:
+        return "skillworks (not installed: no version)"
+
+
+_ANSI = re.compile(r"\x1b\[[0-9;]*m")
+
+
+def _items(text: str) -> list[tuple[str, str]]:
+    """tyro's printout as ``("title" | "rule" | "text", line)`` items, whichever way it drew its box.
+
+    With a UTF-8 stdout tyro draws ``╭─ title ─╮``, ``│ line │`` and ``─`` rules; otherwise a
+    title line, ``-`` rules and indented lines.
+    """
+    items = []
+    for raw in _ANSI.sub("", text).splitlines():
+        line = raw.strip()
+        if line.startswith("╭"):
+            items.append(("title", line.strip("╭╮─ ")))
+            continue
+        line = line.strip("│").strip()
+        if not line or line.startswith("╰"):
+            continue
+        items.append(("rule", "") if set(line) <= set("─━-") else ("text", line))
+    if len(items) > 1 and items[0][0] == "text" and items[1][0] == "rule":
+        items[:2] = [("title", items[0][1])]
+    return items
+
+
+def tyro_message(text: str) -> str:
+    """One line from what tyro printed for a rejected command line (its box, or plain text).
+
+    The message is the first section under the title (its lines joined: the box wraps long
+    ones), with ``Error parsing --flag:`` shortened to ``--flag:``; a "Perhaps you meant"
+    section adds the first flag it suggests.  Without a section, the title or the first
+    line; with nothing at all, a generic message.
+    """
+    items = _items(text)
+    title = next((line for kind, line in items if kind == "title"), "")
+    sections: list[list[str]] = [[]]
+    for kind, line in items:
+        if kind == "rule":
+            sections.append([])
+        elif kind == "text":
+            sections[-1].append(line)
+    message = " ".join(sections[0])
+    if not message:
+        return title or "invalid command line"
+    message = re.sub(r"^Error parsing (-\S+):", r"\1:", message)
+    message = re.sub(r"^Error parsing [^:\s]+: ", "", message)
+    for section in sections[1:]:
+        if section and section[0].startswith("Perhaps you meant") and len(section) > 1:
+            message += f" (did you mean {section[1].split()[0]}?)"
+            break
+    return " ".join(message.split())
+
+
+def parse(cls: type[T], argv: list[str], prog: str, description: str | None = None) -> T:
+    """``cls`` from ``argv`` through tyro; anything wrong raises :class:`UsageError` (one line).
+
+    ``--help`` prints the help to stdout and raises ``SystemExit(0)`` as usual.  A
+    ``ValueError`` while the dataclasses are built (their ``__post_init__`` checks) is a
+    usage error too.
+    """
+    captured = io.StringIO()
+    try:
+        with contextlib.redirect_stderr(captured):
+            return tyro.cli(cls, args=argv, prog=prog, description=description, config=TYRO_CONFIG)
+    except SystemExit as e:
+        if e.code in (0, None):
+            raise
+        raise UsageError(tyro_message(captured.getvalue())) from None
+    except ValueError as e:
+        raise UsageError(" ".join(str(e).split())) from None
+
+
+def command_main(prog: str, body: Callable[[list[str]], int], argv: list[str] | None = None) -> int:
+    """Run ``body(argv)``: ``--version`` prints :func:`version_line`; a :class:`UsageError` is one line, status 2."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if "--version" in argv[: argv.index("--") if "--" in argv else len(argv)]:
+        print(version_line())
+        return 0
+    try:
+        return body(argv)
+    except UsageError as e:
+        print(f"{prog}: error: {e}", file=sys.stderr)
+        return 2
+
+
+def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[str, Any]],
+                    argv: list[str] | None = None, description: str | None = None) -> int:
+    """``skillworks <command>``: parse ``cls``, then ``run(config, out, progress=not quiet)``.
+
+    ``run`` returns its summary with ``run_dir`` and ``seconds``; its ``summary.md`` is
+    printed, then the run folder.  An ``--out`` that holds another config's run is a usage
+    error (nothing in it is touched).
+    """
+    prog = f"skillworks {command}"
+
+    def body(argv: list[str]) -> int:
+        args = parse(cls, argv, prog, description)
+        out = args.out if args.out is not None else default_run_dir(command)
+        try:
+            summary = run(args.config, out, progress=not args.quiet)
+        except RunFolderError as e:
+            raise UsageError(str(e)) from None
+        run_dir = Path(summary["run_dir"])
+        print((run_dir / "summary.md").read_text(encoding="utf-8"))
+        print(f"run folder: {run_dir}  ({summary['seconds']:.1f} s)")
+        return 0
+
+    return command_main(prog, body, argv)
+
+
+def doc_summary(doc: str | None) -> str:
+    """The first paragraph of a docstring, for a command's ``--help``."""
+    return (doc or "").strip().split("\n\n")[0]

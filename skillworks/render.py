@@ -1,0 +1,109 @@
+"""``skillworks render WORLD``: one episode of a registered world, written as a GIF (or MP4).
+
+The episode goes to ``<out>/episode.gif`` (``--format mp4`` needs ``imageio-ffmpeg``); the
+default policy takes uniformly random actions (seeded by ``--seed``), ``--policy
+MODULE:FACTORY`` names a function ``env -> policy`` (``obs -> action``, or an object with
+``act``).
+"""
+
+from __future__ import annotations
+
+import difflib
+import importlib
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Literal
+
+import tyro
+
+from .commands import UsageError, command_main, doc_summary, parse
+from .runs import default_run_dir
+
+__all__ = ["RenderArgs", "world_id", "main"]
+
+
+@dataclass
+class RenderArgs:
+    """The ``skillworks render`` command line."""
+
+    world: Annotated[str, tyro.conf.Positional, tyro.conf.arg(metavar="WORLD")]
+    """World id or short name, e.g. worlds/FourRooms-v0 or FourRooms."""
+    out: Annotated[Path | None, tyro.conf.arg(metavar="DIR")] = None
+    """Folder of the video (default runs/render-<time>)."""
+    seed: int = 0
+    """Episode seed (also seeds the random policy)."""
+    max_steps: int = 500
+    """Step limit of the episode."""
+    fps: float | None = None
+    """Frames per second (default: the world's)."""
+    policy: str = "random"
+    """random, or MODULE:FACTORY: a function env -> policy (obs -> action, or an object with act)."""
+    format: Literal["gif", "mp4"] = "gif"
+    """Video format (mp4 needs imageio-ffmpeg)."""
+    quiet: bool = False
+    """Do not print what was written."""
+
+    def __post_init__(self):
+        if self.max_steps < 1:
+            raise ValueError(f"--max-steps must be ≥ 1, got {self.max_steps}")
+        if self.fps is not None and not self.fps > 0:
+            raise ValueError(f"--fps must be positive, got {self.fps}")
+        if self.policy != "random" and not self.policy.partition(":")[2]:
+            raise ValueError(f"--policy must be 'random' or MODULE:FACTORY, got {self.policy!r}")
+
+
+def world_id(name: str) -> str:
+    """The registered id of a world given by id or short name (``FourRooms`` → ``worlds/FourRooms-v0``)."""
+    import gymnasium as gym
+
+    import worlds  # noqa: F401  (registers the worlds)
+
+    ids = sorted(k for k in gym.registry if k.startswith("worlds/"))
+    if name in gym.registry:
+        return name
+    for candidate in (f"worlds/{name}", f"worlds/{name}-v0"):
+        if candidate in gym.registry:
+            return candidate
+    close = difflib.get_close_matches(name, ids + [i.split("/")[1].rsplit("-", 1)[0] for i in ids], n=1)
+    hint = f" (did you mean {close[0]!r}?)" if close else ""
+    raise UsageError(f"unknown world {name!r}{hint}; registered: {', '.join(ids)}")
+
+
+def _render(args: RenderArgs) -> int:
+    import gymnasium as gym
+
+    from worlds.render import record_episode
+
+    world = world_id(args.world)
+    out = args.out if args.out is not None else default_run_dir("render")
+    env = gym.make(world, render_mode="rgb_array")
+    try:
+        if args.policy == "random":
+            env.action_space.seed(args.seed)
+            policy = lambda obs: env.action_space.sample()  # noqa: E731
+        else:
+            module_name, _, factory = args.policy.partition(":")
+            try:
+                policy = getattr(importlib.import_module(module_name), factory)(env)
+            except (ImportError, AttributeError) as e:
+                raise UsageError(f"--policy {args.policy}: {e}") from None
+        out.mkdir(parents=True, exist_ok=True)
+        info = record_episode(env, policy, out / f"episode.{args.format}", seed=args.seed, max_steps=args.max_steps,
+                              fps=args.fps)
+    finally:
+        env.close()
+    if not args.quiet:
+        print(f"wrote {info['path']}: {info['length']} steps, return {info['return']:.3g}"
+              + (" (terminated)" if info["terminated"] else ""))
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``skillworks render WORLD [--out DIR] [--seed S] [--max-steps N] [--policy MOD:FACTORY] [--format gif|mp4]``."""
+    prog = "skillworks render"
+    return command_main(prog, lambda argv: _render(parse(RenderArgs, argv, prog, doc_summary(__doc__))), argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

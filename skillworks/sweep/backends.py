@@ -1,0 +1,182 @@
+"""Sweep backends: where the tasks run — local worker processes, or Ray tasks.
+
+``local`` (default) keeps ``workers`` forked processes, each fed one run at a time, so a
+worker that dies is charged to the run it was running and replaced; ``ray`` submits each
+run as a one-CPU Ray task, against ``ray.init()`` on this machine or an existing cluster.
+Both have ``submit(task)``, ``wait() -> replies``, ``pending`` and ``close(abort)``.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from .spec import SweepConfigError
+from .tasks import Task, execute, worker_init
+
+__all__ = ["LocalBackend", "RayBackend"]
+
+def _preimport() -> None:
+    """Import the plotting stack (the runner needs it for the summary) and TensorBoard's writer
+    once in the runner, so forked workers share them instead of importing them per worker."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot  # noqa: F401
+        import scipy.special  # noqa: F401
+    except ImportError:
+        pass
+    try:  # run folders write TensorBoard events when it is installed
+        from tensorboard.summary.writer import event_file_writer  # noqa: F401
+    except ImportError:
+        pass
+
+
+def _worker_loop(conn) -> None:
+    """Body of a local worker process: run the tasks sent down its pipe until the pipe closes."""
+    worker_init()
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return
+        if task is None:                   # the runner is done with this worker
+            return
+        conn.send(execute(task))
+
+
+class LocalBackend:
+    """``workers`` long-lived processes (forked on Linux), each fed one run at a time through its own pipe.
+
+    Each worker runs one task at a time, so a worker that dies (segfault, ``os._exit``, out
+    of memory) identifies exactly the run that killed it: that run alone is charged a
+    failed attempt and the worker is replaced. Workers die with the runner
+    (``PR_SET_PDEATHSIG`` on Linux).
+    """
+
+    def __init__(self, workers: int):
+        import multiprocessing as mp
+        from multiprocessing.connection import wait
+
+        _preimport()
+        self._ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        self._wait = wait
+        self._queue: list[Task] = []
+        self._idle: list[tuple[Any, Any]] = [self._spawn() for _ in range(workers)]
+        self._busy: dict[Any, tuple[Any, Task, float]] = {}   # pipe end → (process, task, sent at)
+
+    def _spawn(self) -> tuple[Any, Any]:
+        ours, theirs = self._ctx.Pipe(duplex=True)
+        process = self._ctx.Process(target=_worker_loop, args=(theirs,), daemon=True, name="sweep-worker")
+        process.start()
+        theirs.close()                     # the worker holds the only other end: EOF when it dies
+        return process, ours
+
+    def submit(self, task: Task) -> None:
+        self._queue.append(task)
+        self._fill()
+
+    def _fill(self) -> None:
+        while self._queue and self._idle:
+            process, conn = self._idle.pop()
+            task = self._queue.pop(0)
+            conn.send(task)
+            self._busy[conn] = (process, task, time.perf_counter())
+
+    def wait(self) -> list[dict[str, Any]]:
+        out = []
+        for conn in self._wait(list(self._busy)):
+            process, task, sent = self._busy.pop(conn)
+            try:
+                reply = conn.recv()
+            except (EOFError, OSError):
+                reply = None
+            if reply is None:              # the worker died with this task: charge it, replace the worker
+                conn.close()
+                process.join()
+                code = process.exitcode
+                why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+                reply = {"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
+                         "error": f"worker process died ({why}) without a result", "traceback": ""}
+                self._idle.append(self._spawn())
+            else:
+                if reply["ok"]:            # overhead: from sending the task to its reply, less the run
+                    record = reply["record"]
+                    record["overhead_seconds"] = time.perf_counter() - sent - record["seconds"]
+                self._idle.append((process, conn))
+            out.append(reply)
+        self._fill()
+        return out
+
+    @property
+    def pending(self) -> int:
+        return len(self._busy) + len(self._queue)
+
+    def close(self, abort: bool = False) -> None:
+        self._queue.clear()
+        workers = list(self._idle) + [(p, c) for c, (p, _, _) in self._busy.items()]
+        for process, conn in workers:
+            if abort:
+                process.kill()
+            else:                          # not EOF: later forks hold copies of this pipe end
+                try:
+                    conn.send(None)
+                except OSError:
+                    pass
+            conn.close()
+        for process, _ in workers:
+            process.join()
+        self._idle, self._busy = [], {}
+
+
+class RayBackend:
+    """Ray tasks (one CPU each) against ``ray.init()`` locally or an existing cluster ``address``."""
+
+    def __init__(self, workers: int | None, address: str | None):
+        try:
+            import ray
+        except ImportError:
+            raise SweepConfigError("--backend ray needs Ray: pip install 'skillworks[ray]'") from None
+        self._ray = ray
+        self._owns = not ray.is_initialized()
+        if self._owns:
+            root = str(Path(__file__).resolve().parents[2])
+            path = os.pathsep.join([root] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+            kwargs: dict[str, Any] = {"runtime_env": {"env_vars": {"PYTHONPATH": path}}}
+            if address:
+                kwargs["address"] = address
+            elif workers:
+                kwargs["num_cpus"] = workers
+            ray.init(log_to_driver=False, configure_logging=False, **kwargs)
+        self._remote = ray.remote(num_cpus=1, max_retries=0)(execute)
+        self._refs: dict[Any, Task] = {}
+
+    def submit(self, task: Task) -> None:
+        self._refs[self._remote.remote(task)] = task
+
+    def wait(self) -> list[dict[str, Any]]:
+        done, _ = self._ray.wait(list(self._refs), num_returns=1)
+        out = []
+        for ref in done:
+            task = self._refs.pop(ref)
+            try:
+                out.append(self._ray.get(ref))
+            except Exception as e:  # worker crashed or node lost
+                out.append({"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
+                            "error": f"ray task failed: {type(e).__name__}: {e}", "traceback": ""})
+        return out
+
+    @property
+    def pending(self) -> int:
+        return len(self._refs)
+
+    def close(self, abort: bool = False) -> None:
+        if abort:
+            for ref in list(self._refs):
+                self._ray.cancel(ref, force=True)
+        if self._owns:
+            self._ray.shutdown()

@@ -1,0 +1,183 @@
+"""The layout: who imports whom, module sizes, the scripts of examples/, and what the wheel holds.
+
+Rules (README, "Architecture"): ``worlds`` imports none of ours; ``options`` may import
+``worlds``; ``skills`` imports only ``options.values``, ``options.transition``,
+``options.checkpoint`` and ``options.protocol`` of options; ``options`` never imports
+``skills``; ``skillworks`` (the application) imports all three; nothing imports
+``examples`` (short scripts, not installed).  Imports inside functions count too.
+"""
+
+from __future__ import annotations
+
+import ast
+import os
+import shutil
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+PACKAGES = ("worlds", "options", "skills", "skillworks")
+OURS = set(PACKAGES) | {"examples"}
+SKILLS_MAY_USE = {"options.values", "options.transition", "options.checkpoint", "options.protocol"}
+LINE_LIMIT = 600
+LONG_BEFORE = {"options/values.py", "skills/dmp.py", "worlds/grid.py", "worlds/physics.py"}
+"""Library modules already over the limit before the application moved out of examples/ (to be split)."""
+
+
+def _modules() -> list[Path]:
+    return sorted(p for package in PACKAGES for p in (ROOT / package).rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def _name(path: Path) -> str:
+    parts = list(path.relative_to(ROOT).with_suffix("").parts)
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _resolve(module: str, names: list[str]) -> list[str]:
+    """``from module import names``: the submodules named, else the module itself."""
+    folder = ROOT.joinpath(*module.split("."))
+    subs = [f"{module}.{n}" for n in names if (folder / f"{n}.py").exists() or (folder / n / "__init__.py").exists()]
+    return subs if len(subs) == len(names) else subs + [module]
+
+
+def imports_of(path: Path, source: str | None = None) -> set[str]:
+    """Every module of ours that ``path`` (or ``source`` as if it were there) imports, at any depth."""
+    here = _name(path)
+    package = here if path.name == "__init__.py" else here.rpartition(".")[0]
+    source = path.read_text(encoding="utf-8") if source is None else source
+    found: set[str] = set()
+    for node in ast.walk(ast.parse(source, filename=str(path))):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                module = ".".join(base + ([node.module] if node.module else []))
+            else:
+                module = node.module or ""
+            found.update(_resolve(module, [alias.name for alias in node.names]))
+    return {m for m in found if m.split(".")[0] in OURS}
+
+
+def violations(path: Path, source: str | None = None) -> list[str]:
+    """The imports of ``path`` that break the rules, each with the rule."""
+    top = _name(path).split(".")[0]
+    bad = []
+    for module in sorted(imports_of(path, source)):
+        other = module.split(".")[0]
+        if other == "examples":
+            bad.append(f"{module} (nothing imports examples)")
+        elif other == top:
+            continue
+        elif top == "worlds":
+            bad.append(f"{module} (worlds imports none of ours)")
+        elif top == "options" and other != "worlds":
+            bad.append(f"{module} (options imports only worlds)")
+        elif top == "skills" and other == "options" and module not in SKILLS_MAY_USE:
+            bad.append(f"{module} (skills uses only {sorted(SKILLS_MAY_USE)} of options)")
+        elif top == "skills" and other not in ("options", "worlds"):
+            bad.append(f"{module} (skills imports options and worlds only)")
+    return bad
+
+
+@pytest.mark.parametrize("path", _modules(), ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_follow_the_rules(path):
+    assert violations(path) == []
+
+
+def test_the_rules_see_every_kind_of_import():
+    assert {"options.checkpoint", "skills.trained", "skills.base", "worlds.kitchen"} <= imports_of(
+        ROOT / "skills" / "kitchen.py")                        # lazy, relative and absolute imports
+    probe = ROOT / "skills" / "probe.py"
+    source = ("from options.option import Option\nfrom options import checkpoint\nfrom . import trained\n"
+              "def f():\n    import examples.hallway\n    from skillworks.runs import RunFolder\n")
+    assert violations(probe, source) == [
+        "examples.hallway (nothing imports examples)",
+        f"options.option (skills uses only {sorted(SKILLS_MAY_USE)} of options)",
+        "skillworks.runs (skills imports options and worlds only)"]
+    assert violations(ROOT / "worlds" / "probe.py", "from ..options import values\n") == [
+        "options.values (worlds imports none of ours)"]
+    assert violations(ROOT / "options" / "probe.py", "import skills.dmp\nimport worlds.grid\n") == [
+        "skills.dmp (options imports only worlds)"]
+
+
+@pytest.mark.parametrize("path", _modules() + sorted((ROOT / "examples").glob("*.py")),
+                         ids=lambda p: str(p.relative_to(ROOT)))
+def test_modules_are_at_most_600_lines(path):
+    rel = path.relative_to(ROOT).as_posix()
+    if rel in LONG_BEFORE:
+        pytest.xfail(f"{rel} was over {LINE_LIMIT} lines before this layout: split it and drop it from LONG_BEFORE")
+    assert len(path.read_text(encoding="utf-8").splitlines()) <= LINE_LIMIT
+
+
+def test_examples_are_scripts_of_the_public_api():
+    scripts = sorted((ROOT / "examples").glob("*.py"))
+    assert {p.name for p in scripts} >= {"hallway.py", "kitchen.py"} and not (ROOT / "examples" / "__init__.py").exists()
+    for path in scripts:
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        assert ast.get_docstring(tree), path.name
+        assert any(isinstance(n, ast.ClassDef) and any(getattr(d, "id", None) == "dataclass" for d in n.decorator_list)
+                   for n in tree.body), f"{path.name}: its config is a dataclass"
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[0] in OURS:
+                assert node.level == 0 and not node.module.startswith("examples")
+                private = [a.name for a in node.names if a.name.startswith("_")]
+                assert not private and not any(part.startswith("_") for part in node.module.split(".")), \
+                    f"{path.name} imports private {node.module} {private}"
+
+
+def test_benchmarks_import_skillworks_not_examples():
+    for path in sorted((ROOT / "benchmarks").glob("*.py")):
+        assert not {m for m in imports_of(path) if m.startswith("examples")}, path.name
+
+
+# --------------------------------------------------------------------------- the wheel
+
+@pytest.fixture(scope="module")
+def wheel(tmp_path_factory) -> Path:
+    """A wheel built offline from a copy of the source (so nothing is written into the checkout)."""
+    src = tmp_path_factory.mktemp("src")
+    for name in ("pyproject.toml", "README.md", *PACKAGES):
+        if (ROOT / name).is_dir():
+            shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        else:
+            shutil.copy2(ROOT / name, src / name)
+    dist = tmp_path_factory.mktemp("dist")
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "--no-index",
+                    "-q", "-w", str(dist), str(src)], check=True, cwd=src)
+    (found,) = dist.glob("skillworks-*.whl")
+    return found
+
+
+@pytest.mark.slow
+def test_wheel_holds_the_four_packages_and_the_trained_skills(wheel):
+    names = zipfile.ZipFile(wheel).namelist()
+    assert {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")} == {
+        "options", "skills", "skillworks", "worlds"}
+    shipped = {p.relative_to(ROOT).as_posix() for p in (ROOT / "skills" / "trained").rglob("*")
+               if p.suffix in (".npz", ".json")}
+    assert shipped and shipped <= set(names)
+    assert {"skillworks/sweep/__init__.py", "skillworks/experiments/hallway.py", "skills/trained/__init__.py"} <= set(names)
+    entry = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
+    assert "skillworks = skillworks.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
+
+
+@pytest.mark.slow
+def test_installed_wheel_finds_its_skills_and_has_no_benchmarks(wheel, tmp_path):
+    site = tmp_path / "site"
+    subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--target", str(site),
+                    str(wheel)], check=True)
+    env = {**os.environ, "PYTHONPATH": str(site)}
+    code = ("import skills.hallway, skills.kitchen, skillworks; "
+            "assert skillworks.__file__.startswith(%r); "
+            "print(len(skills.hallway.load_hallway_skills('dmp')[0]))" % str(site))
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
+    assert out.returncode == 0 and out.stdout.strip() == "8", out.stderr
+    out = subprocess.run([sys.executable, "-m", "skillworks.cli", "bench"], cwd=tmp_path, env=env,
+                         capture_output=True, text=True)
+    assert out.returncode == 2 and len(out.stderr.splitlines()) == 1, out.stderr
+    assert "ship with the source, not the wheel" in out.stderr
