@@ -1,46 +1,71 @@
 """Policy gradients in torch: REINFORCE (± baseline), one-step actor-critic, PPO with GAE.
 
-Learners follow the stable-baselines3 verbs: ``learn(total_episodes=… or
-total_timesteps=…)``, ``predict(obs, deterministic) -> (action, None)``,
-``save(path)`` and ``Class.load(path, env)``.  The policy is any
-:class:`skills.policies.TorchPolicy` (softmax over features, MLP, Gaussian).
-Experience is recorded as :class:`options.transition.Transition` and returns come
-from the shared :func:`options.values.discounted_returns`.
+Every learner here is an :class:`options.protocol.Learner` and speaks its verbs::
 
-* :class:`Reinforce` — per episode (or batch of episodes)
-  ``∇J ≈ Σ_t ∇log π(a_t|s_t)·(G_t − b(s_t))`` with ``G_t = Σ_k γ^k r_{t+k}``
+    learner = Reinforce(env, MLPPolicy(4, 2), seed=0)     # env: for the spaces
+    learner.learn(env, total_steps=None, total_episodes=None, callback=None, progress_bar=False) -> learner
+    learner.predict(obs, mask=None, deterministic=True) -> (action, None)
+    learner.save(path);  Reinforce.load(path, env=env) -> learner
+
+The policy is any :class:`skills.policies.TorchPolicy` (softmax over features, MLP,
+Gaussian); ``mask`` (``bool[n]``) is accepted by the categorical ones only.
+Experience is recorded as :class:`options.transition.Transition` (``d = γ``, 0 at
+termination) and returns come from the shared :func:`options.values.discounted_returns`.
+
+* :class:`Reinforce` — per batch of ``episodes_per_update`` episodes
+  ``∇J ≈ (1/E) Σ_episodes Σ_t ∇log π(a_t|s_t)·(G_t − b(s_t))`` with ``G_t = Σ_k γ^k r_{t+k}``
   (the γ^t factor of the exact gradient is dropped, as is usual); ``baseline`` is
   any value estimator with ``value(obs)`` and ``update(transition)`` — the shared
   :mod:`options.values` estimators (e.g. ``MonteCarlo(Linear(features, n), alpha=0.01)``)
-  or :class:`TorchCritic`.  Without a baseline ``b = 0``.
-* :class:`ActorCritic` — one-step: ``δ = r + d·V(s') − V(s)`` (``d = γ``, 0 at
-  termination), actor ``θ += α·δ·∇log π(a|s)``, critic updated on the same transition.
+  or :class:`TorchCritic`.  Without a baseline ``b = 0``.  A batch cut short by the
+  end of ``learn`` (budget or callback) is updated on as it is.
+* :class:`ActorCritic` — one-step: ``δ = r + d·V(s') − V(s)``, actor
+  ``θ += α·δ·∇log π(a|s)``, critic updated on the same transition.
 * :class:`PPO` — clipped surrogate ``min(ρA, clip(ρ, 1±ε)A)``, GAE
-  ``A_t = δ_t + γλ(1 − done_t)A_{t+1}``, value loss and entropy bonus, minibatch epochs.
+  ``A_t = δ_t + γλ(1 − end_t)A_{t+1}``, value loss ``(V(s_t) − (A_t + V_old(s_t)))²/2``
+  and entropy bonus, gradient norm clipped to ``max_grad_norm``, ``n_epochs`` of
+  minibatches (advantages normalised per minibatch) on rollouts of ``n_steps`` steps
+  (an episode may span rollouts within one ``learn`` call).  The last rollout of a
+  ``learn`` call ends where the budget is spent or the callback stops, and the update
+  runs on that shorter batch, so no half-episode is carried into the next call.
 
-``save`` writes the learner's config, the policy's and the torch critic's
-``state_dict`` as numpy arrays through :mod:`options.checkpoint` (never pickle); a
-baseline from :mod:`options.values` is saved by its own ``save``.
+``learn`` spends ``total_steps`` steps or ``total_episodes`` episodes, whichever
+comes first (:class:`options.protocol.Budget`); the step budget is exact: the episode
+in which it runs out is cut there (``truncated``, and a truncated step still
+bootstraps through ``d = γ``).  Each call starts a fresh episode; the world is reset
+with ``reset(seed=seed)`` on the learner's first episode and ``reset(seed=None)``
+after.  Each episode's statistics (:func:`options.protocol.episode_stats`: ``steps`` =
+``decisions``, ``return`` = ``Σ_t γ^t r_t``, ``success`` = terminated, ``truncated``, and
+the extra ``reward_sum`` = ``Σ_t r_t``, the undiscounted return) accumulate in
+``learner.episode_stats``; ``callback(stats)`` returning ``False`` (only ``False``)
+stops ``learn`` after that episode, whose experience has been learned from.
+
+``save`` writes the :mod:`options.checkpoint` format (never pickle): the config, the
+policy's ``state_dict`` and sampler state, the Adam/SGD state, the critic or baseline
+(:class:`TorchCritic`: network and Adam state; an :mod:`options.values` estimator: its
+own checkpoint, embedded), and through the protocol base the learner's generator (PPO's
+minibatch order), counters and statistics — a loaded learner predicts and continues
+learning identically.  ``load`` takes ``env=``, ``features=`` for a ``Linear``
+estimator, and ``baseline=`` / ``critic=`` for one that is plain code (it replaces the
+saved one when given).
 """
 
 from __future__ import annotations
 
-import os
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 import torch
 from torch import nn
-from tqdm.auto import tqdm
 
-from options import checkpoint
+from options.protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
 from options.transition import Transition
 from options.values import discounted_returns
 
-from .policies import GaussianPolicy, MLPPolicy, SoftmaxPolicy, TorchPolicy, _mlp
+from .critics import TorchCritic, estimator_from_state, estimator_state
+from .policies import GaussianPolicy, MLPPolicy, SoftmaxPolicy, TorchPolicy
 
 POLICIES: dict[str, type[TorchPolicy]] = {c.kind: c for c in (MLPPolicy, SoftmaxPolicy, GaussianPolicy)}
 
@@ -57,127 +82,108 @@ def _make_optimizer(params, name: str, lr: float) -> torch.optim.Optimizer:
     raise ValueError(f"optimizer must be 'adam' or 'sgd', got {name!r}")
 
 
-class TorchCritic:
-    """``V(s)`` = an MLP trained by semi-gradient TD(0) on transitions: loss ``(r + d·V(s') − V(s))²/2``.
+class _Tally:
+    """The running statistics of one episode: steps, the return ``Σ_t γ^t r_t`` and the reward sum ``Σ_t r_t``."""
 
-    Offers the estimator interface ``value(obs)`` / ``update(transition)`` and the
-    batched ``values(obs_batch)`` used by PPO.
-    """
+    def __init__(self, gamma: float):
+        self.gamma, self.steps, self.ret, self.disc, self.reward_sum = gamma, 0, 0.0, 1.0, 0.0
 
-    def __init__(self, obs_dim: int, hidden: Sequence[int] = (64,), lr: float = 1e-3, seed: int | None = None):
-        torch.manual_seed(0 if seed is None else int(seed))
-        self.obs_dim, self.hidden, self.lr = int(obs_dim), list(hidden), float(lr)
-        self.net = _mlp([self.obs_dim, *self.hidden, 1])
-        self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.lr)
+    def add(self, t: Transition) -> None:
+        self.ret += self.disc * t.reward
+        self.reward_sum += t.reward
+        self.disc *= self.gamma
+        self.steps += 1
 
-    def config(self) -> dict[str, Any]:
-        return {"obs_dim": self.obs_dim, "hidden": self.hidden, "lr": self.lr}
-
-    def values(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(torch.as_tensor(obs, dtype=torch.float64))[..., 0]
-
-    def value(self, obs) -> float:
-        with torch.no_grad():
-            return float(self.values(_tensor(obs)[None])[0])
-
-    def update(self, t: Transition) -> None:
-        with torch.no_grad():
-            target = t.reward + (t.discount * float(self.values(_tensor(t.next_obs)[None])[0]) if t.discount > 0 else 0.0)
-        loss = 0.5 * (self.values(_tensor(t.obs)[None])[0] - target) ** 2
-        self.optimizer.zero_grad()
-        loss.backward()
-        self.optimizer.step()
+    def stats(self, last: Transition) -> dict[str, Any]:
+        return episode_stats(self.steps, self.steps, self.ret, last.terminated, last.truncated,
+                             reward_sum=self.reward_sum)
 
 
-class _Learner:
-    """Shared verbs: environment stepping, ``predict``, ``save``/``load``."""
+class _PolicyGradient(Learner):
+    """Shared: environment stepping under a budget, ``predict``, ``_get_state``/``_from_state``."""
 
     kind = "pg"
-    version = 1
+    version = 2
+    estimator_names: ClassVar[tuple[str, ...]] = ()
+    """The constructor keywords holding value estimators (saved with :func:`skills.critics.estimator_state`)."""
 
-    def __init__(self, env, policy: TorchPolicy, seed: int | None = None):
+    cfg: Any
+    optimizer: torch.optim.Optimizer
+
+    def __init__(self, env: Any, policy: TorchPolicy, gamma: float, seed: int | None):
         if not isinstance(policy, TorchPolicy):
             raise ValueError(f"policy must be a skills.policies.TorchPolicy, got {type(policy).__name__}")
-        self.env, self.policy, self.seed = env, policy, seed
+        if not 0.0 <= gamma <= 1.0:
+            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
+        self._init_protocol(seed)
+        self.env, self.policy, self.gamma = env, policy, float(gamma)
         if seed is not None:
             policy.seed_(seed)
-        self._first_reset = True
-        self.episode_returns: list[float] = []
-        self.episode_lengths: list[int] = []
-        self.num_timesteps = 0
 
-    def _reset(self):
-        if self._first_reset:
-            self._first_reset = False
-            obs, _ = self.env.reset(seed=self.seed)
-        else:
-            obs, _ = self.env.reset()
+    # ------------------------------------------------------------------ acting
+    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[Any, None]:
+        """``(action, None)``: the policy's mode (or a sample) at ``obs``, among the actions ``mask`` allows."""
+        return self.policy.act(obs, deterministic=deterministic, mask=mask), None
+
+    def _begin(self, env: Any, total_steps: int | None, total_episodes: int | None, progress_bar: bool):
+        budget = Budget(total_steps, total_episodes)
+        self.env = env
+        return budget, budget.progress_bar(progress_bar, type(self).__name__)
+
+    def _reset(self) -> Any:
+        obs, _ = self.env.reset(seed=self._reset_seed())
         return obs
 
-    def _env_action(self, a: torch.Tensor):
-        return self.policy._to_action(a)
+    def _act(self, obs: Any, budget: Budget, steps: int) -> tuple[Transition, torch.Tensor]:
+        """Sample an action at ``obs`` and step; the step is cut (truncated) where the step budget runs out."""
+        with torch.no_grad():
+            a = self.policy.sample(_tensor(obs)[None])[0]
+        action = self.policy.to_action(a)
+        nxt, r, term, trunc, _ = self.env.step(action)
+        left = budget.steps_left
+        cut = not (term or trunc) and left is not None and steps + 1 >= left
+        return Transition.step(obs, action, float(r), nxt, self.gamma, term, trunc or cut), a
 
-    def run_episode(self) -> list[Transition]:
-        """One episode with actions sampled from the policy, as primitive transitions."""
-        obs, done, out, ret = self._reset(), False, [], 0.0
-        while not done:
-            with torch.no_grad():
-                a = self.policy.sample(_tensor(obs)[None])[0]
-            action = self._env_action(a)
-            nxt, r, term, trunc, _ = self.env.step(action)
-            out.append(Transition.step(obs, action, float(r), nxt, self.gamma, term, trunc))
-            ret += float(r)
-            obs, done = nxt, term or trunc
-        self.num_timesteps += len(out)
-        self.episode_returns.append(ret)
-        self.episode_lengths.append(len(out))
-        return out
+    def _episode(self, budget: Budget, learn_step=None) -> tuple[list[Transition], dict[str, Any]]:
+        """One episode sampled from the policy (``learn_step(t, a)`` after every step), and its statistics."""
+        obs, tally, out = self._reset(), _Tally(self.gamma), []
+        while True:
+            t, a = self._act(obs, budget, tally.steps)
+            tally.add(t)
+            if learn_step is not None:
+                learn_step(t, a)
+            out.append(t)
+            if t.done:
+                return out, tally.stats(t)
+            obs = t.next_obs
 
-    def predict(self, obs, deterministic: bool = False):
-        """``(action, None)`` like stable-baselines3."""
-        return self.policy.act(obs, deterministic=deterministic), None
-
+    # ------------------------------------------------------------------ save / load
     def _config(self) -> dict[str, Any]:
-        raise NotImplementedError
+        return {k: list(v) if isinstance(v, tuple) else v for k, v in asdict(self.cfg).items()}
 
-    def _arrays(self) -> dict[str, np.ndarray]:
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        config: dict[str, Any] = {"learner": self._config(), "policy_kind": self.policy.kind,
+                                  "policy": self.policy.config()}
         arrays = {f"policy/{k}": v for k, v in self.policy.state_arrays().items()}
-        critic = getattr(self, "critic", None)
-        if isinstance(critic, TorchCritic):
-            arrays.update({f"critic/{k}": v.detach().numpy().copy() for k, v in critic.net.state_dict().items()})
-        return arrays
-
-    def save(self, path: str | os.PathLike) -> Path:
-        config = {"learner": self._config(), "policy_kind": self.policy.kind, "policy": self.policy.config()}
-        critic = getattr(self, "critic", None)
-        if isinstance(critic, TorchCritic):
-            config["critic"] = critic.config()
-        return checkpoint.save(path, self.kind, self.version, config, self._arrays())
+        config["optimizer"], opt_arrays = optimizer_state(self.optimizer, "optimizer")
+        arrays.update(opt_arrays)
+        for name in self.estimator_names:
+            config[name], est_arrays = estimator_state(getattr(self, name), name)
+            arrays.update(est_arrays)
+        return config, arrays
 
     @classmethod
-    def load(cls, path: str | os.PathLike, env=None, **kwargs):
-        """Rebuild a learner saved by :meth:`save` (``env`` is needed only to keep learning)."""
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        cfg = meta["config"]
-        try:
-            policy = POLICIES[cfg["policy_kind"]].from_config(cfg["policy"])
-            policy.load_state_arrays({k[7:]: v for k, v in arrays.items() if k.startswith("policy/")})
-            extra = dict(kwargs)
-            if "critic" in cfg:
-                critic = TorchCritic(**cfg["critic"])
-                critic.net.load_state_dict({k[7:]: torch.as_tensor(v) for k, v in arrays.items()
-                                            if k.startswith("critic/")})
-                extra.setdefault("critic", critic)
-            return cls(env, policy, **cfg["learner"], **extra)
-        except (KeyError, ValueError, RuntimeError, TypeError) as e:
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e})") from None
-
-    def _progress(self, total_episodes, total_timesteps, progress_bar):
-        if (total_episodes is None) == (total_timesteps is None):
-            raise ValueError("learn needs exactly one of total_episodes or total_timesteps")
-        total = total_episodes if total_episodes is not None else total_timesteps
-        return tqdm(total=total, disable=not progress_bar, leave=False,
-                    unit="episode" if total_episodes is not None else "step")
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], env: Any = None,
+                    features: Any = None, **code: Any) -> _PolicyGradient:
+        policy = POLICIES[config["policy_kind"]].from_config(config["policy"])
+        extra = {name: estimator_from_state(config[name], arrays, name, code.pop(name, None), features)
+                 for name in cls.estimator_names}
+        if code:
+            raise TypeError(f"{cls.__name__}.load got unexpected keywords {sorted(code)}")
+        learner = cls(env, policy, **config["learner"], **extra)
+        policy.load_state_arrays({k[len("policy/"):]: v for k, v in arrays.items() if k.startswith("policy/")})
+        load_optimizer_state(learner.optimizer, config["optimizer"], arrays, "optimizer")
+        return learner
 
 
 @dataclass
@@ -189,26 +195,24 @@ class ReinforceConfig:
     normalize_advantages: bool = False
 
 
-class Reinforce(_Learner):
+class Reinforce(_PolicyGradient):
     """REINFORCE, optionally with a value baseline (see the module docstring)."""
 
     kind = "pg.reinforce"
+    estimator_names = ("baseline",)
 
-    def __init__(self, env, policy: TorchPolicy, gamma: float = 0.99, lr: float = 1e-2, optimizer: str = "adam",
-                 episodes_per_update: int = 1, normalize_advantages: bool = False, baseline=None,
-                 seed: int | None = None):
-        super().__init__(env, policy, seed)
+    def __init__(self, env: Any, policy: TorchPolicy, gamma: float = 0.99, lr: float = 1e-2,
+                 optimizer: str = "adam", episodes_per_update: int = 1, normalize_advantages: bool = False,
+                 baseline: Any = None, seed: int | None = None):
+        super().__init__(env, policy, gamma, seed)
+        if int(episodes_per_update) < 1:
+            raise ValueError(f"episodes_per_update must be ≥ 1, got {episodes_per_update}")
         self.cfg = ReinforceConfig(float(gamma), float(lr), optimizer, int(episodes_per_update),
                                    bool(normalize_advantages))
-        if not 0.0 <= gamma <= 1.0:
-            raise ValueError(f"gamma must lie in [0, 1], got {gamma}")
         if baseline is not None and not (hasattr(baseline, "value") and hasattr(baseline, "update")):
             raise ValueError("baseline must offer value(obs) and update(transition) (an options.values estimator)")
-        self.gamma, self.baseline = self.cfg.gamma, baseline
+        self.baseline = baseline
         self.optimizer = _make_optimizer(policy.parameters(), optimizer, self.cfg.lr)
-
-    def _config(self):
-        return asdict(self.cfg)
 
     def loss(self, episodes: list[list[Transition]]) -> torch.Tensor:
         """``−Σ_episodes Σ_t log π(a_t|s_t)·(G_t − b(s_t))`` / number of episodes (baseline learns here)."""
@@ -229,22 +233,28 @@ class Reinforce(_Learner):
         logp = self.policy.distribution(_tensor(np.asarray(obs))).log_prob(_tensor(np.asarray(actions)))
         return -(logp * a).sum() / len(episodes)
 
-    def learn(self, total_episodes: int | None = None, total_timesteps: int | None = None,
-              callback: Callable[[Reinforce], bool | None] | None = None, progress_bar: bool = False) -> Reinforce:
-        bar = self._progress(total_episodes, total_timesteps, progress_bar)
-        done, t0 = 0, self.num_timesteps
+    def _update(self, episodes: list[list[Transition]]) -> None:
+        loss = self.loss(episodes)
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
+
+    def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
+              callback: Callback | None = None, progress_bar: bool = False) -> Reinforce:
+        """Sample episodes on ``env`` and update every ``episodes_per_update`` of them (see the module docstring)."""
+        budget, bar = self._begin(env, total_steps, total_episodes, progress_bar)
+        batch: list[list[Transition]] = []
         try:
-            while done < (total_episodes if total_episodes is not None else total_timesteps):
-                episodes = [self.run_episode() for _ in range(self.cfg.episodes_per_update)]
-                loss = self.loss(episodes)
-                self.optimizer.zero_grad()
-                loss.backward()
-                self.optimizer.step()
-                new = len(episodes) if total_episodes is not None else self.num_timesteps - t0 - done
-                done += new
-                bar.update(new)
-                bar.set_postfix(ret=self.episode_returns[-1])
-                if callback is not None and callback(self):
+            while not budget.spent:
+                episode, stats = self._episode(budget)
+                budget.advance(bar, len(episode))
+                batch.append(episode)
+                if len(batch) == self.cfg.episodes_per_update or budget.spent:
+                    self._update(batch)
+                    batch = []
+                if self._finish_episode(stats, callback):
+                    if batch:
+                        self._update(batch)
                     break
         finally:
             bar.close()
@@ -258,60 +268,42 @@ class ActorCriticConfig:
     optimizer: str = "adam"
 
 
-class ActorCritic(_Learner):
+class ActorCritic(_PolicyGradient):
     """One-step actor-critic: ``δ = r + d·V(s') − V(s)``; ``θ += α·I·δ·∇log π`` with ``I = 1``; critic TD(0)."""
 
     kind = "pg.actor_critic"
+    estimator_names = ("critic",)
 
-    def __init__(self, env, policy: TorchPolicy, gamma: float = 0.99, lr: float = 1e-3, optimizer: str = "adam",
-                 critic=None, seed: int | None = None):
-        super().__init__(env, policy, seed)
+    def __init__(self, env: Any, policy: TorchPolicy, gamma: float = 0.99, lr: float = 1e-3,
+                 optimizer: str = "adam", critic: Any = None, seed: int | None = None):
+        super().__init__(env, policy, gamma, seed)
         self.cfg = ActorCriticConfig(float(gamma), float(lr), optimizer)
-        self.gamma = self.cfg.gamma
         if critic is None:
             critic = TorchCritic(int(np.prod(env.observation_space.shape)), seed=seed)
+        if not (hasattr(critic, "value") and hasattr(critic, "update")):
+            raise ValueError("critic must offer value(obs) and update(transition) (a TorchCritic or "
+                             "an options.values estimator)")
         self.critic = critic
         self.optimizer = _make_optimizer(policy.parameters(), optimizer, self.cfg.lr)
 
-    def _config(self):
-        return asdict(self.cfg)
+    def _learn_step(self, t: Transition, a: torch.Tensor) -> None:
+        v_next = self.critic.value(t.next_obs) if t.discount > 0 else 0.0
+        delta = t.reward + t.discount * v_next - self.critic.value(t.obs)
+        self.critic.update(t)
+        loss = -self.policy.distribution(_tensor(t.obs)[None]).log_prob(a[None])[0] * delta
+        self.optimizer.zero_grad()
+        loss.backward()
+        self.optimizer.step()
 
-    def learn(self, total_episodes: int | None = None, total_timesteps: int | None = None,
-              callback: Callable[[ActorCritic], bool | None] | None = None,
-              progress_bar: bool = False) -> ActorCritic:
-        bar = self._progress(total_episodes, total_timesteps, progress_bar)
-        limit = total_episodes if total_episodes is not None else total_timesteps
-        done = 0
+    def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
+              callback: Callback | None = None, progress_bar: bool = False) -> ActorCritic:
+        """Learn on ``env`` after every step (see the module docstring)."""
+        budget, bar = self._begin(env, total_steps, total_episodes, progress_bar)
         try:
-            while done < limit:
-                obs, over, ret, n = self._reset(), False, 0.0, 0
-                while not over:
-                    o = _tensor(obs)[None]
-                    with torch.no_grad():
-                        a = self.policy.sample(o)[0]
-                    action = self._env_action(a)
-                    nxt, r, term, trunc, _ = self.env.step(action)
-                    t = Transition.step(obs, action, float(r), nxt, self.gamma, term, trunc)
-                    v_next = self.critic.value(nxt) if t.discount > 0 else 0.0
-                    delta = t.reward + t.discount * v_next - self.critic.value(obs)
-                    self.critic.update(t)
-                    loss = -self.policy.distribution(o).log_prob(a[None])[0] * delta
-                    self.optimizer.zero_grad()
-                    loss.backward()
-                    self.optimizer.step()
-                    ret += t.reward
-                    n += 1
-                    obs, over = nxt, term or trunc
-                    if total_timesteps is not None:
-                        done += 1
-                        bar.update(1)
-                self.num_timesteps += n
-                self.episode_returns.append(ret)
-                self.episode_lengths.append(n)
-                if total_episodes is not None:
-                    done += 1
-                    bar.update(1)
-                if callback is not None and callback(self):
+            while not budget.spent:
+                episode, stats = self._episode(budget, self._learn_step)
+                budget.advance(bar, len(episode))
+                if self._finish_episode(stats, callback):
                     break
         finally:
             bar.close()
@@ -333,33 +325,32 @@ class PPOConfig:
     critic_hidden: tuple[int, ...] = (64, 64)
 
 
-class PPO(_Learner):
-    """PPO with clipped ratio and GAE (see the module docstring); the critic is a torch MLP."""
+class PPO(_PolicyGradient):
+    """PPO with clipped ratio and GAE (see the module docstring); the critic is a :class:`TorchCritic`.
+
+    Minibatch orders are drawn from the learner's generator ``self.rng``.
+    """
 
     kind = "pg.ppo"
+    estimator_names = ("critic",)
 
-    def __init__(self, env, policy: TorchPolicy, gamma: float = 0.99, gae_lambda: float = 0.95, lr: float = 3e-4,
-                 n_steps: int = 1024, batch_size: int = 64, n_epochs: int = 10, clip_range: float = 0.2,
-                 vf_coef: float = 0.5, ent_coef: float = 0.0, max_grad_norm: float = 0.5,
+    def __init__(self, env: Any, policy: TorchPolicy, gamma: float = 0.99, gae_lambda: float = 0.95,
+                 lr: float = 3e-4, n_steps: int = 1024, batch_size: int = 64, n_epochs: int = 10,
+                 clip_range: float = 0.2, vf_coef: float = 0.5, ent_coef: float = 0.0, max_grad_norm: float = 0.5,
                  critic_hidden: Sequence[int] = (64, 64), critic: TorchCritic | None = None,
                  seed: int | None = None):
-        super().__init__(env, policy, seed)
+        super().__init__(env, policy, gamma, seed)
         self.cfg = PPOConfig(float(gamma), float(gae_lambda), float(lr), int(n_steps), int(batch_size),
                              int(n_epochs), float(clip_range), float(vf_coef), float(ent_coef),
                              float(max_grad_norm), tuple(int(h) for h in critic_hidden))
-        self.gamma = self.cfg.gamma
+        if self.cfg.n_steps < 1 or self.cfg.batch_size < 1 or self.cfg.n_epochs < 1:
+            raise ValueError(f"n_steps, batch_size and n_epochs must be ≥ 1, got {n_steps}, {batch_size}, {n_epochs}")
+        if critic is not None and not isinstance(critic, TorchCritic):
+            raise ValueError(f"PPO's critic must be a TorchCritic, got {type(critic).__name__}")
         self.critic = critic if critic is not None else TorchCritic(
             int(np.prod(env.observation_space.shape)), self.cfg.critic_hidden, seed=seed)
         self.params = list(policy.parameters()) + list(self.critic.net.parameters())
         self.optimizer = torch.optim.Adam(self.params, lr=self.cfg.lr)
-        self.rng = np.random.default_rng(seed)
-        self._obs = None
-        self._ep_ret, self._ep_len = 0.0, 0
-
-    def _config(self):
-        cfg = asdict(self.cfg)
-        cfg["critic_hidden"] = list(cfg["critic_hidden"])
-        return cfg
 
     @staticmethod
     def gae(rewards: np.ndarray, values: np.ndarray, next_values: np.ndarray, discounts: np.ndarray,
@@ -378,35 +369,30 @@ class PPO(_Learner):
             adv[t] = last
         return adv
 
-    def _collect(self) -> dict[str, np.ndarray]:
-        obs_l, act_l, rew, disc, ends, nxt_l = [], [], [], [], [], []
-        if self._obs is None:
-            self._obs = self._reset()
+    def _collect(self, budget: Budget, bar, callback: Callback | None, running):
+        """A rollout of ≤ ``n_steps`` steps: ``(batch, running episode or None, stop)``.
+
+        ``running`` is ``(obs, tally)`` of the episode the previous rollout left open
+        (``None``: reset the world).  The rollout ends early when the budget is spent or
+        the callback stops, both of which happen at an episode's end.
+        """
+        rows: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "discounts", "ends", "next_obs")}
+        stop = False
         for _ in range(self.cfg.n_steps):
-            obs = self._obs
-            with torch.no_grad():
-                a = self.policy.sample(_tensor(obs)[None])[0]
-            action = self._env_action(a)
-            nxt, r, term, trunc, _ = self.env.step(action)
-            t = Transition.step(obs, action, float(r), nxt, self.gamma, term, trunc)
-            obs_l.append(np.asarray(obs, dtype=float))
-            act_l.append(a.numpy())
-            rew.append(t.reward)
-            disc.append(t.discount)
-            ends.append(t.done)
-            nxt_l.append(np.asarray(nxt, dtype=float))
-            self._ep_ret += t.reward
-            self._ep_len += 1
+            obs, tally = running if running is not None else (self._reset(), _Tally(self.gamma))
+            t, a = self._act(obs, budget, tally.steps)
+            tally.add(t)
+            for key, value in (("obs", np.asarray(obs, dtype=float)), ("actions", a.numpy()),
+                               ("rewards", t.reward), ("discounts", t.discount), ("ends", t.done),
+                               ("next_obs", np.asarray(t.next_obs, dtype=float))):
+                rows[key].append(value)
+            running = None if t.done else (t.next_obs, tally)
             if t.done:
-                self.episode_returns.append(self._ep_ret)
-                self.episode_lengths.append(self._ep_len)
-                self._ep_ret, self._ep_len = 0.0, 0
-                self._obs = self._reset()
-            else:
-                self._obs = nxt
-        self.num_timesteps += self.cfg.n_steps
-        return {"obs": np.array(obs_l), "actions": np.array(act_l), "rewards": np.array(rew),
-                "discounts": np.array(disc), "ends": np.array(ends), "next_obs": np.array(nxt_l)}
+                budget.advance(bar, tally.steps)
+                stop = self._finish_episode(tally.stats(t), callback)
+                if stop or budget.spent:
+                    break
+        return {k: np.array(v) for k, v in rows.items()}, running, stop
 
     def _update(self, batch: dict[str, np.ndarray]) -> None:
         obs, nxt = _tensor(batch["obs"]), _tensor(batch["next_obs"])
@@ -436,21 +422,15 @@ class PPO(_Learner):
                 nn.utils.clip_grad_norm_(self.params, self.cfg.max_grad_norm)
                 self.optimizer.step()
 
-    def learn(self, total_timesteps: int | None = None, total_episodes: int | None = None,
-              callback: Callable[[PPO], bool | None] | None = None, progress_bar: bool = False) -> PPO:
-        bar = self._progress(total_episodes, total_timesteps, progress_bar)
-        t0, e0 = self.num_timesteps, len(self.episode_returns)
+    def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
+              callback: Callback | None = None, progress_bar: bool = False) -> PPO:
+        """Collect rollouts on ``env`` and update on each (see the module docstring)."""
+        budget, bar = self._begin(env, total_steps, total_episodes, progress_bar)
+        running, stop = None, False
         try:
-            while True:
-                done = (self.num_timesteps - t0) if total_timesteps is not None else len(self.episode_returns) - e0
-                if done >= (total_timesteps if total_timesteps is not None else total_episodes):
-                    break
-                self._update(self._collect())
-                new = (self.num_timesteps - t0 if total_timesteps is not None
-                       else len(self.episode_returns) - e0) - done
-                bar.update(new)
-                if callback is not None and callback(self):
-                    break
+            while not (budget.spent or stop):
+                batch, running, stop = self._collect(budget, bar, callback, running)
+                self._update(batch)
         finally:
             bar.close()
         return self

@@ -18,7 +18,11 @@ per-parameter search scale, ``act(obs)``, and versioned ``save``/``load``.
 The numpy policies also offer ``batch_act(thetas, states)`` — one action per row of a
 population of parameter vectors — so black-box optimisers evaluate a population in
 one vectorised rollout.  The torch policies (:class:`TorchPolicy`) expose
-``distribution(obs)`` and save their ``state_dict`` as numpy arrays (never pickle).
+``distribution(obs)``, ``act(obs, deterministic, mask)`` (a ``bool`` mask over the
+actions of a categorical policy: the mode or a sample renormalised over the allowed
+actions; continuous policies refuse masks) and ``to_action`` (sampled tensor →
+environment action), and save their ``state_dict`` and sampler state as numpy
+arrays (never pickle).
 """
 
 from __future__ import annotations
@@ -188,22 +192,36 @@ class TorchPolicy(Skill):
     def distribution(self, obs: torch.Tensor) -> torch.distributions.Distribution:
         raise NotImplementedError
 
-    def sample(self, obs: torch.Tensor) -> torch.Tensor:
+    def sample(self, obs: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """One action per row of ``obs`` drawn with the policy's generator (``mask``: allowed actions)."""
         raise NotImplementedError
 
-    def mode(self, obs: torch.Tensor) -> torch.Tensor:
+    def mode(self, obs: torch.Tensor, mask: torch.Tensor | None = None) -> torch.Tensor:
+        """The most probable action per row of ``obs`` (``mask``: among the allowed actions)."""
         raise NotImplementedError
+
+    def check_mask(self, mask: Any) -> torch.Tensor:
+        """``mask`` as a bool tensor over the actions; a policy with continuous actions refuses any mask."""
+        raise ValueError(f"{type(self).__name__} has continuous actions: an action mask applies only to "
+                         "a discrete (categorical) policy")
 
     def parameters(self):
         return self.net.parameters()
 
-    def act(self, obs, deterministic: bool = False):
+    def act(self, obs, deterministic: bool = False, mask: Any = None):
+        """The environment action at ``obs``: sampled, or the mode when ``deterministic``; ``mask`` restricts it.
+
+        A masked sample is drawn from ``π`` renormalised over the allowed actions; a
+        masked mode is the most probable allowed action.
+        """
+        m = None if mask is None else self.check_mask(mask)
         with torch.no_grad():
             o = torch.as_tensor(np.asarray(obs, dtype=float), dtype=torch.float64)
-            a = self.mode(o[None]) if deterministic else self.sample(o[None])
-        return self._to_action(a[0])
+            a = self.mode(o[None], m) if deterministic else self.sample(o[None], m)
+        return self.to_action(a[0])
 
-    def _to_action(self, a: torch.Tensor):
+    def to_action(self, a: torch.Tensor):
+        """The environment action for one sampled action tensor ``a`` (an array; an ``int`` if categorical)."""
         return a.numpy().copy()
 
     def get_params(self) -> np.ndarray:
@@ -233,7 +251,8 @@ class TorchPolicy(Skill):
             self.generator.set_state(torch.from_numpy(np.ascontiguousarray(sampler, dtype=np.uint8)))
 
 
-def _mlp(sizes: Sequence[int], activation: str = "tanh") -> nn.Sequential:
+def mlp(sizes: Sequence[int], activation: str = "tanh") -> nn.Sequential:
+    """A float64 MLP with layer sizes ``sizes`` and ``activation`` between the layers (none after the last)."""
     acts = {"tanh": nn.Tanh, "relu": nn.ReLU}
     if activation not in acts:
         raise ValueError(f"activation must be one of {sorted(acts)}, got {activation!r}")
@@ -246,20 +265,35 @@ def _mlp(sizes: Sequence[int], activation: str = "tanh") -> nn.Sequential:
 
 
 class _Categorical(TorchPolicy):
+    n_actions: int
+
     def logits(self, obs: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
+
+    def _masked_logits(self, obs: torch.Tensor, mask: torch.Tensor | None) -> torch.Tensor:
+        logits = self.logits(obs)
+        return logits if mask is None else logits.masked_fill(~mask, -math.inf)
 
     def distribution(self, obs):
         return torch.distributions.Categorical(logits=self.logits(obs))
 
-    def sample(self, obs):
-        probs = torch.softmax(self.logits(obs), dim=-1)
+    def check_mask(self, mask):
+        m = np.asarray(mask)
+        if m.dtype != np.bool_ or m.shape != (self.n_actions,):
+            raise ValueError(f"{type(self).__name__}: an action mask must be a bool array of shape "
+                             f"({self.n_actions},), got dtype {m.dtype} and shape {m.shape}")
+        if not m.any():
+            raise ValueError(f"{type(self).__name__}: the action mask allows no action (all False)")
+        return torch.as_tensor(m)
+
+    def sample(self, obs, mask=None):
+        probs = torch.softmax(self._masked_logits(obs, mask), dim=-1)
         return torch.multinomial(probs, 1, generator=self.generator)[..., 0]
 
-    def mode(self, obs):
-        return torch.argmax(self.logits(obs), dim=-1)
+    def mode(self, obs, mask=None):
+        return torch.argmax(self._masked_logits(obs, mask), dim=-1)
 
-    def _to_action(self, a):
+    def to_action(self, a):
         return int(a)
 
 
@@ -274,7 +308,7 @@ class MLPPolicy(_Categorical):
         super().__init__(seed)
         self.obs_dim, self.n_actions, self.hidden, self.activation = int(obs_dim), int(n_actions), list(hidden), activation
         torch.manual_seed(0 if seed is None else int(seed))
-        self.net = _mlp([self.obs_dim, *self.hidden, self.n_actions], activation)
+        self.net = mlp([self.obs_dim, *self.hidden, self.n_actions], activation)
 
     def config(self):
         return {"obs_dim": self.obs_dim, "n_actions": self.n_actions, "hidden": self.hidden,
@@ -316,6 +350,10 @@ class SoftmaxPolicy(_Categorical):
         self._gauss = torch.exp(-(c[:, None] - c[None, :]) ** 2 / (2 * self.var))  # [u, c]
         self.net = _Linear(self.features.dim, len(self.controls))                  # weight [c, j]
 
+    @property
+    def n_actions(self) -> int:
+        return len(self.controls)
+
     def config(self):
         return {"controls": self.controls, **self.features.config(), "var": self.var, "seed": self.seed}
 
@@ -336,7 +374,7 @@ class GaussianPolicy(TorchPolicy):
         self.obs_dim, self.act_dim, self.hidden = int(obs_dim), int(act_dim), list(hidden)
         self.activation, self.log_std0 = activation, float(log_std)
         torch.manual_seed(0 if seed is None else int(seed))
-        self.net = nn.ModuleDict({"mean": _mlp([self.obs_dim, *self.hidden, self.act_dim], activation)})
+        self.net = nn.ModuleDict({"mean": mlp([self.obs_dim, *self.hidden, self.act_dim], activation)})
         self.net.log_std = nn.Parameter(torch.full((self.act_dim,), self.log_std0, dtype=torch.float64))
 
     def config(self):
@@ -347,12 +385,16 @@ class GaussianPolicy(TorchPolicy):
         mean = self.net["mean"](torch.as_tensor(obs, dtype=torch.float64))
         return torch.distributions.Independent(torch.distributions.Normal(mean, torch.exp(self.net.log_std)), 1)
 
-    def sample(self, obs):
+    def sample(self, obs, mask=None):
+        if mask is not None:
+            self.check_mask(mask)
         mean = self.net["mean"](obs)
         noise = torch.randn(mean.shape, generator=self.generator, dtype=torch.float64)
         return mean + torch.exp(self.net.log_std) * noise
 
-    def mode(self, obs):
+    def mode(self, obs, mask=None):
+        if mask is not None:
+            self.check_mask(mask)
         return self.net["mean"](obs)
 
 

@@ -1,4 +1,7 @@
-"""Policy gradients: the REINFORCE estimator against the analytic gradient, GAE by hand, save/load, seeds."""
+"""Policy gradients: the REINFORCE estimator against the analytic gradient, GAE by hand, the learner protocol
+(budgets, callbacks, masks, statistics), save/load with identical continued learning, seeds."""
+
+import copy
 
 import gymnasium as gym
 import numpy as np
@@ -6,9 +9,10 @@ import pytest
 import torch
 from gymnasium import spaces
 
+from options.checkpoint import CheckpointError
 from options.transition import Transition
-from options.values import MonteCarlo, Tabular
-from skills.gradients import PPO, ActorCritic, Reinforce
+from options.values import TD0, Linear, MonteCarlo, Tabular
+from skills.gradients import PPO, ActorCritic, Reinforce, TorchCritic
 from skills.policies import GaussianPolicy, MLPPolicy
 
 REWARDS = np.array([1.0, 0.2, -0.5])
@@ -72,7 +76,8 @@ def test_reinforce_sampled_gradient_mean_approaches_the_analytic_gradient():
     learner = Reinforce(Bandit(), policy, seed=3)
     grads = []
     for _ in range(1500):
-        ep = learner.run_episode()
+        a, _ = learner.predict(np.ones(1), deterministic=False)       # sampled with the policy's generator
+        ep = [Transition.step(np.ones(1), a, REWARDS[a], np.ones(1), 0.99, terminated=True)]
         for p in policy.parameters():
             p.grad = None
         (-learner.loss([ep])).backward()
@@ -86,8 +91,9 @@ def test_reinforce_with_the_shared_monte_carlo_baseline_learns_the_bandit():
     baseline = MonteCarlo(Tabular(1), alpha=0.1)
     learner = Reinforce(Bandit(), MLPPolicy(1, 3, hidden=(), seed=0), lr=0.1, optimizer="sgd", seed=0,
                         baseline=_IndexedBaseline(baseline))
-    learner.learn(total_episodes=300)
-    assert learner.predict(np.ones(1), deterministic=True)[0] == 0
+    learner.learn(Bandit(), total_episodes=300)
+    assert learner.predict(np.ones(1))[0] == 0
+    assert learner.num_episodes == 300 and all(s["success"] and s["steps"] == 1 for s in learner.episode_stats)
     assert baseline.value(0) > 0.5
 
 
@@ -119,41 +125,236 @@ def test_gae_by_hand():
     assert np.allclose(PPO.gae(r, np.zeros(3), np.zeros(3), d, ends, 1.0), [1 + 0.81 * 2, 0.9 * 2, 2])
 
 
+PPO_SMALL = {"n_steps": 64, "batch_size": 32, "n_epochs": 2}
+
+
+def cartpole_learner(cls, seed=0, **kwargs):
+    env = gym.make("CartPole-v1")
+    kwargs = {**(PPO_SMALL if cls is PPO else {}), **kwargs}
+    return env, cls(env, MLPPolicy(4, 2, hidden=(8,), seed=seed), seed=seed, **kwargs)
+
+
 @pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
 def test_save_load_gives_identical_actions(cls, tmp_path):
-    env = gym.make("CartPole-v1")
-    kwargs = {"n_steps": 64, "batch_size": 32, "n_epochs": 2} if cls is PPO else {}
-    learner = cls(env, MLPPolicy(4, 2, hidden=(8,), seed=0), seed=0, **kwargs)
-    learner.learn(total_episodes=3) if cls is not PPO else learner.learn(total_timesteps=128)
+    env, learner = cartpole_learner(cls)
+    learner.learn(env, total_episodes=3) if cls is not PPO else learner.learn(env, total_steps=128)
     path = learner.save(tmp_path / "pg")
-    other = cls.load(path, env)
+    other = cls.load(path, env=env)
     obs = np.random.default_rng(0).uniform(-0.2, 0.2, (20, 4))
-    assert [learner.predict(o, True)[0] for o in obs] == [other.predict(o, True)[0] for o in obs]
+    assert [learner.predict(o)[0] for o in obs] == [other.predict(o)[0] for o in obs]
+    assert [learner.predict(o, deterministic=False)[0] for o in obs] == \
+        [other.predict(o, deterministic=False)[0] for o in obs]
     assert np.array_equal(learner.policy.get_params(), other.policy.get_params())
+    assert other.episode_stats == learner.episode_stats and other.num_timesteps == learner.num_timesteps
+
+
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_save_load_continues_learning_identically(cls, tmp_path):
+    env, learner = cartpole_learner(cls, seed=3, **({"n_steps": 40} if cls is PPO else {}))
+    learner.learn(env, total_steps=70)                      # PPO: the last rollout (30 steps) is cut short
+    path = learner.save(tmp_path / "pg")
+    env_copy = copy.deepcopy(env)
+    other = cls.load(path, env=env_copy)
+    n = len(learner.episode_stats)
+    learner.learn(env, total_steps=150)
+    other.learn(env_copy, total_steps=150)
+    assert len(learner.episode_stats) > n + 2
+    assert other.episode_stats == learner.episode_stats
+    assert np.array_equal(learner.policy.get_params(), other.policy.get_params())
+    if cls is not Reinforce:
+        assert all(torch.equal(a, b) for a, b in zip(learner.critic.net.parameters(), other.critic.net.parameters()))
+
+
+@pytest.mark.parametrize("baseline", ["torch", "td0_linear", "monte_carlo"])
+def test_reinforce_baselines_are_saved_and_continue_identically(baseline, tmp_path):
+    features = lambda obs: np.asarray(obs, dtype=float)  # noqa: E731
+    make = {"torch": lambda: TorchCritic(4, (8,), seed=0),
+            "td0_linear": lambda: TD0(Linear(features, 4), alpha=0.01),
+            "monte_carlo": lambda: MonteCarlo(Linear(features, 4), alpha=0.01, first_visit=False)}[baseline]
+    env, learner = cartpole_learner(Reinforce, seed=1, baseline=make())
+    learner.learn(env, total_episodes=3)
+    path = learner.save(tmp_path / "pg")
+    env_copy = copy.deepcopy(env)
+    other = Reinforce.load(path, env=env_copy, features=features)
+    assert type(other.baseline) is type(learner.baseline)
+    learner.learn(env, total_episodes=4)
+    other.learn(env_copy, total_episodes=4)
+    assert other.episode_stats == learner.episode_stats
+    assert np.array_equal(learner.policy.get_params(), other.policy.get_params())
+    obs = np.full(4, 0.1)
+    assert learner.baseline.value(obs) == other.baseline.value(obs)
+
+
+def test_a_baseline_that_is_code_must_be_passed_again(tmp_path):
+    env, learner = cartpole_learner(Reinforce, baseline=ConstantBaseline(0.5))
+    path = learner.save(tmp_path / "pg")
+    with pytest.raises(CheckpointError, match="baseline="):
+        Reinforce.load(path, env=env)
+    assert Reinforce.load(path, env=env, baseline=ConstantBaseline(0.5)).baseline.b == 0.5
+
+
+def test_checkpoints_keep_their_kinds_at_version_2(tmp_path):
+    from options import checkpoint
+    for cls, kind in ((Reinforce, "pg.reinforce"), (ActorCritic, "pg.actor_critic"), (PPO, "pg.ppo")):
+        _, learner = cartpole_learner(cls)
+        meta, _ = checkpoint.load(learner.save(tmp_path / kind))
+        assert (meta["kind"], meta["version"]) == (kind, 2)
+    with pytest.raises(CheckpointError):
+        PPO.load(tmp_path / "pg.reinforce.npz", env=None)
 
 
 def test_same_seed_same_learning():
     runs = []
     for _ in range(2):
-        env = gym.make("CartPole-v1")
-        learner = Reinforce(env, MLPPolicy(4, 2, hidden=(8,), seed=1), seed=5)
-        learner.learn(total_episodes=5)
-        runs.append((learner.episode_returns, learner.policy.get_params()))
+        env, learner = cartpole_learner(Reinforce, seed=5)
+        learner.learn(env, total_episodes=5)
+        runs.append((learner.episode_stats, learner.policy.get_params()))
     assert runs[0][0] == runs[1][0] and np.array_equal(runs[0][1], runs[1][1])
 
 
 def test_gaussian_policy_actor_critic_runs_on_a_continuous_task():
     env = gym.make("MountainCarContinuous-v0", max_episode_steps=50)
-    learner = ActorCritic(env, GaussianPolicy(2, 1, hidden=(), seed=0), seed=0).learn(total_episodes=2)
-    assert learner.episode_lengths == [50, 50]
-    a, _ = learner.predict(np.zeros(2))
-    assert a.shape == (1,)
+    learner = ActorCritic(env, GaussianPolicy(2, 1, hidden=(), seed=0), seed=0).learn(env, total_episodes=2)
+    assert [s["steps"] for s in learner.episode_stats] == [50, 50]
+    assert all(s["truncated"] and not s["success"] for s in learner.episode_stats)
+    a, state = learner.predict(np.zeros(2))
+    assert a.shape == (1,) and state is None
+    with pytest.raises(ValueError, match="continuous actions"):
+        learner.predict(np.zeros(2), mask=np.array([True]))
+
+
+# ---------------------------------------------------------------------- the learner protocol
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_callback_false_stops_after_exactly_that_episode(cls):
+    env, learner = cartpole_learner(cls, **({"n_steps": 200} if cls is PPO else {}))
+    seen = []
+
+    def callback(stats):
+        seen.append(stats)
+        return False if len(seen) == 3 else None
+
+    learner.learn(env, total_episodes=10, callback=callback)
+    assert len(seen) == 3 and learner.num_episodes == 3 and learner.episode_stats == seen
+    assert learner.num_timesteps == sum(s["steps"] for s in seen)
+
+
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_truthy_callback_results_do_not_stop(cls):
+    env, learner = cartpole_learner(cls)
+    answers = iter([True, 1, "stop", 0, None, True])
+    learner.learn(env, total_episodes=6, callback=lambda stats: next(answers))
+    assert learner.num_episodes == 6
+
+
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_step_budget_is_exact_and_cuts_the_last_episode(cls):
+    env, learner = cartpole_learner(cls, **({"n_steps": 16} if cls is PPO else {}))
+    learner.learn(env, total_steps=45)
+    stats = list(learner.episode_stats)
+    assert learner.num_timesteps == 45 == sum(s["steps"] for s in stats)
+    assert stats[-1]["truncated"] and not stats[-1]["success"]
+    assert all(s["success"] and not s["truncated"] for s in stats[:-1])       # CartPole episodes end by falling
+    assert all(s["decisions"] == s["steps"] for s in stats)
+    assert stats[0]["return"] == pytest.approx(sum(0.99 ** t for t in range(stats[0]["steps"])))
+    assert all(s["reward_sum"] == s["steps"] for s in stats)                   # CartPole: reward 1 per step
+    # a second call starts a fresh episode (PPO carries no half-episode) and spends its own budget
+    learner.learn(env, total_steps=30)
+    assert learner.num_timesteps == 75 == sum(s["steps"] for s in learner.episode_stats)
+    assert learner.episode_stats[-1]["truncated"] or learner.episode_stats[-1]["success"]
+
+
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_both_budgets_stop_at_whichever_comes_first(cls):
+    env, learner = cartpole_learner(cls)
+    learner.learn(env, total_steps=10_000, total_episodes=2)
+    assert learner.num_episodes == 2
+    env, learner = cartpole_learner(cls)
+    learner.learn(env, total_steps=5, total_episodes=100)
+    assert learner.num_timesteps == 5 and learner.num_episodes == 1
+
+
+class ResetSpy(gym.Wrapper):
+    """Records the seed of every reset."""
+
+    def __init__(self, env):
+        super().__init__(env)
+        self.resets = []
+
+    def reset(self, *, seed=None, options=None):
+        self.resets.append(seed)
+        return self.env.reset(seed=seed, options=options)
+
+
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_every_episode_and_every_learn_call_starts_with_a_reset(cls):
+    """The learner's seed for its first episode, ``None`` after; PPO carries no half-episode across calls."""
+    env = ResetSpy(gym.make("CartPole-v1"))
+    learner = cls(env, MLPPolicy(4, 2, hidden=(8,), seed=0), seed=7, **({"n_steps": 16} if cls is PPO else {}))
+    learner.learn(env, total_steps=45)
+    other = ResetSpy(copy.deepcopy(env.env))                 # learn's env replaces the constructor's
+    learner.learn(other, total_steps=30)
+    assert env.resets == [7] + [None] * (len(env.resets) - 1)
+    assert other.resets == [None] * len(other.resets)
+    assert len(env.resets) + len(other.resets) == learner.num_episodes
+
+
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_predict_respects_a_mask(cls):
+    _, learner = cartpole_learner(cls)
+    obs = np.random.default_rng(1).uniform(-0.2, 0.2, (30, 4))
+    for allowed in (0, 1):
+        mask = np.arange(2) == allowed
+        assert {learner.predict(o, mask=mask)[0] for o in obs} == {allowed}
+        assert {learner.predict(o, mask=mask, deterministic=False)[0] for o in obs} == {allowed}
+    both = np.ones(2, dtype=bool)
+    assert [learner.predict(o, mask=both)[0] for o in obs] == [learner.predict(o)[0] for o in obs]
+    with pytest.raises(ValueError, match="allows no action"):
+        learner.predict(obs[0], mask=np.zeros(2, dtype=bool))
+    with pytest.raises(ValueError, match="shape"):
+        learner.predict(obs[0], mask=np.ones(3, dtype=bool))
+
+
+def test_a_masked_sample_is_the_policy_renormalised_over_the_allowed_actions():
+    policy = MLPPolicy(1, 3, hidden=(4,), seed=2)
+    learner = Reinforce(Bandit(), policy, seed=0)
+    probs = torch.softmax(policy.logits(torch.ones(1, 1, dtype=torch.float64))[0], -1).detach().numpy()
+    mask = np.array([True, False, True])
+    draws = np.array([learner.predict(np.ones(1), mask=mask, deterministic=False)[0] for _ in range(4000)])
+    p0 = probs[0] / (probs[0] + probs[2])
+    assert set(draws) <= {0, 2}
+    assert abs(np.mean(draws == 0) - p0) < 4 * np.sqrt(p0 * (1 - p0) / len(draws))
+    assert learner.predict(np.ones(1), mask=mask)[0] == (0 if probs[0] >= probs[2] else 2)
+
+
+@pytest.mark.parametrize("budget", [{}, {"total_steps": 0}, {"total_episodes": -1}, {"total_steps": 1.5},
+                                    {"total_episodes": True}, {"total_steps": None, "total_episodes": None},
+                                    {"total_steps": 10, "total_episodes": 0}])
+@pytest.mark.parametrize("cls", [Reinforce, ActorCritic, PPO])
+def test_bad_budgets_raise(cls, budget):
+    env, learner = cartpole_learner(cls)
+    with pytest.raises(ValueError):
+        learner.learn(env, **budget)
+    assert learner.num_timesteps == 0
 
 
 def test_bad_arguments():
     with pytest.raises(ValueError, match="TorchPolicy"):
         Reinforce(Bandit(), object())
-    with pytest.raises(ValueError, match="exactly one"):
-        Reinforce(Bandit(), MLPPolicy(1, 3)).learn()
+    with pytest.raises(ValueError, match="total_steps or total_episodes"):
+        Reinforce(Bandit(), MLPPolicy(1, 3)).learn(Bandit())
     with pytest.raises(ValueError, match="optimizer"):
         Reinforce(Bandit(), MLPPolicy(1, 3), optimizer="rmsprop")
+    with pytest.raises(ValueError, match="gamma"):
+        ActorCritic(Bandit(), MLPPolicy(1, 3), gamma=1.5)
+    with pytest.raises(ValueError, match="TorchCritic"):
+        PPO(Bandit(), MLPPolicy(1, 3), critic=ConstantBaseline(0.0))
+
+
+@pytest.mark.slow
+def test_cartpole_reinforce_reaches_500_steps():
+    """The course's CartPole run (examples/course.py): a (32,) MLP reaches a 500-step episode within 600."""
+    env = gym.make("CartPole-v1")
+    learner = Reinforce(env, MLPPolicy(4, 2, hidden=(32,), seed=0), gamma=0.99, lr=1e-2,
+                        normalize_advantages=True, seed=0)
+    learner.learn(env, total_episodes=600, callback=lambda stats: stats["steps"] < 500)
+    assert learner.episode_stats[-1]["steps"] >= 500 and learner.episode_stats[-1]["truncated"]
