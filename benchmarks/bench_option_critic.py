@@ -22,21 +22,25 @@ so one step is added to each before dividing.
 
 Also printed: ``intra_option_value_error`` (issue 5), the RMS error of intra-option
 Q-learning's option values after 200k uniformly random primitive steps against the
-exact ``Q_O*`` of the hallway options (:func:`examples.option_learning.intra_option_value_error`).
+exact ``Q_O*`` of the hallway options (:func:`skillworks.experiments.option_learning.intra_option_value_error`).
 """
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
+
 import numpy as np
 
-try:
-    from benchmarks._report import emit
-except ImportError:  # run as a script: benchmarks/ is sys.path[0]
-    from _report import emit
+ROOT = Path(__file__).resolve().parent.parent
+if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is sys.path[0], the repository root is not
+    sys.path.insert(0, str(ROOT))
 
-from options.critic import OptionCriticConfig, four_rooms_transfer, mean_floor, transfer_goals
-from worlds.grid import GridWorld
-from worlds.layouts import G1
+from benchmarks._report import emit  # noqa: E402
+from options.critic import OptionCriticConfig, mean_floor  # noqa: E402
+from skillworks.experiments.option_critic import four_rooms_transfer, transfer_goals  # noqa: E402
+from worlds.grid import GridWorld  # noqa: E402
+from worlds.layouts import G1  # noqa: E402
 
 SEEDS = range(10)
 PEER = "reference option-critic code (recorded)"
@@ -95,7 +99,7 @@ def main() -> None:
 
 def intra_option_figure() -> float:
     """Figure ``intra_option_value_error``: RMS |Q − Q_O*| of intra-option Q-learning from random behaviour."""
-    from examples.option_learning import intra_option_value_error
+    from skillworks.experiments.option_learning import intra_option_value_error
 
     rms = intra_option_value_error()
     worst = intra_option_value_error(metric="max")

@@ -159,11 +159,11 @@ def test_intra_option_q_acts_identically_after_load(tmp_path):
         + hallway_options(FOUR_ROOMS)
     learner = IntraOptionQLearning(options, 4, alpha=0.2, epsilon=0.2, seed=1)
     learner.q[:] = np.random.default_rng(2).normal(size=learner.q.shape)
-    loaded = IntraOptionQLearning.load(learner.save(tmp_path / "iq"), options)
+    loaded = IntraOptionQLearning.load(learner.save(tmp_path / "iq"), options=options)
     states = list(range(learner.q.shape[0]))
     assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s))
     with pytest.raises(CheckpointError, match="saved for options"):
-        IntraOptionQLearning.load(tmp_path / "iq.npz", options[:-1])
+        IntraOptionQLearning.load(tmp_path / "iq.npz", options=options[:-1])
 
 
 def test_tabular_option_critic_acts_identically_after_load(tmp_path):
@@ -175,7 +175,7 @@ def test_tabular_option_critic_acts_identically_after_load(tmp_path):
     rng = np.random.default_rng(4)
     for name in ("q_u", "q_omega", "theta", "vartheta"):
         getattr(learner, name)[:] = rng.normal(size=getattr(learner, name).shape)
-    loaded = TabularOptionCritic.load(learner.save(tmp_path / "oc"), env)
+    loaded = TabularOptionCritic.load(learner.save(tmp_path / "oc"), env=env)
 
     def rollout(l):
         option, out = None, []
@@ -266,7 +266,7 @@ def test_torch_option_critic_acts_identically_after_load(tmp_path):
     with torch.no_grad():
         for p in learner.net.parameters():
             p.add_(torch.randn_like(p) * 0.5)
-    loaded = TorchOptionCritic.load(learner.save(tmp_path / "toc"), env)
+    loaded = TorchOptionCritic.load(learner.save(tmp_path / "toc"), env=env)
     rng = np.random.default_rng(0)
     observations = [rng.normal(size=4) for _ in range(40)]
 
@@ -296,7 +296,7 @@ def test_tabular_option_critic_samples_identically_after_load(tmp_path):
     learner = TabularOptionCritic(env, n_options=4, seed=3)
     learner.theta[:] = np.random.default_rng(1).normal(size=learner.theta.shape)
     learner.rng.random(5)
-    loaded = TabularOptionCritic.load(learner.save(tmp_path / "oc"), env)
+    loaded = TabularOptionCritic.load(learner.save(tmp_path / "oc"), env=env)
     states = list(range(env.observation_space.n))
     assert _roll_option_critic(learner, states) == _roll_option_critic(loaded, states)
 
@@ -310,7 +310,7 @@ def test_intra_option_q_samples_identically_after_load(tmp_path):
     options = primitive_options(len(FOUR_ROOMS.cells), 4) + hallway_options(FOUR_ROOMS)
     learner = IntraOptionQLearning(options, 4, epsilon=0.5, seed=1)
     learner.rng.random(3)
-    loaded = IntraOptionQLearning.load(learner.save(tmp_path / "iq"), options)
+    loaded = IntraOptionQLearning.load(learner.save(tmp_path / "iq"), options=options)
     assert [learner.act(s) for s in range(104)] == [loaded.act(s) for s in range(104)]
 
 
@@ -335,7 +335,7 @@ def test_linear_q_learning_acts_identically_after_load(tmp_path):
     learner = LinearQLearning(features, 8, 5, epsilon=0.3, seed=2)
     learner.weights[:] = np.random.default_rng(0).normal(size=learner.weights.shape)
     learner.rng.random(9)
-    loaded = LinearQLearning.load(learner.save(tmp_path / "lq"), features)
+    loaded = LinearQLearning.load(learner.save(tmp_path / "lq"), features=features)
     states = list(range(30)) * 2
     assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s))
     assert _same_actions(learner, loaded, states, lambda l, s: l.act(s, None))
@@ -409,6 +409,6 @@ def test_torch_option_critic_samples_identically_after_load(tmp_path):
     env = gym.make("CartPole-v1")
     learner = TorchOptionCritic(env, n_options=3, hidden=(16,), seed=0)
     learner.rng.random(7)
-    loaded = TorchOptionCritic.load(learner.save(tmp_path / "toc"), env)
+    loaded = TorchOptionCritic.load(learner.save(tmp_path / "toc"), env=env)
     observations = [np.random.default_rng(i).normal(size=4) for i in range(40)]
     assert _roll_option_critic(learner, observations) == _roll_option_critic(loaded, observations)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import os
 import subprocess
 import sys
@@ -10,10 +11,11 @@ import gymnasium as gym
 import networkx as nx
 import numpy as np
 import pytest
+import torch
 
 from options.checkpoint import CheckpointError
 from options.critic import (
-    OptionCriticConfig, TabularOptionCritic, TorchOptionCritic, WorldError, _Sampler, boltzmann,
+    ModelSampler, OptionCriticConfig, TabularOptionCritic, TorchOptionCritic, WorldError, boltzmann,
     exact_objective, exact_option_values, mean_floor, policy_gradient_theorem, sigmoid,
     termination_gradient_theorem,
 )
@@ -104,12 +106,15 @@ def chain_env(gamma_target_reward: float = 1.0) -> ArrivalEnv:
 @pytest.mark.parametrize("v_omega, epsilon, xi", [("max", 0.0, 0.0), ("max", 0.0, 0.1), ("policy", 0.5, 0.05)])
 def test_first_updates_match_the_equations_by_hand(v_omega, epsilon, xi):
     gamma = 0.9
-    oc = TabularOptionCritic(chain_env(), n_options=2, gamma=gamma, epsilon=epsilon, temperature=1.0,
+    env = chain_env()
+    oc = TabularOptionCritic(env, n_options=2, gamma=gamma, epsilon=epsilon, temperature=1.0,
                              baseline=False, v_omega=v_omega, termination_reg=xi, seed=0)
     q0, q1 = [1.0, 0.0], [0.2, 0.6]
     oc.q_omega[0], oc.q_omega[1] = q0, q1   # option 0 is greedy in state 0
-    stats = oc.learn(1)[0]
-    assert stats["steps"] == 2 and stats["terminated"]
+    assert oc.learn(env, total_episodes=1) is oc
+    (stats,) = oc.episode_stats
+    assert stats["steps"] == 2 and stats["success"] and not stats["truncated"]
+    assert stats["decisions"] == 1 + stats["switches"] and stats["return"] == pytest.approx(gamma)
     (o,) = np.flatnonzero(oc.q_u[0].sum(axis=1))
     (a0,) = np.flatnonzero(oc.q_u[0, o])
     # Step 1 (s=0, ω → s′=1, r=0): g = γ[(1−β)Q_Ω(1,ω) + β max Q_Ω(1)] with β = σ(0) = 1/2.
@@ -133,12 +138,12 @@ def test_baseline_subtracts_q_omega_from_the_policy_feedback():
     P[:, :, 1] = 1.0
     env = ArrivalEnv(P, np.array([0.0, 1.0]), np.array([False, True]), start=0)
     oc = TabularOptionCritic(env, n_options=1, epsilon=0.0, baseline=True, seed=1)
-    oc.learn(1)
+    oc.learn(env, total_episodes=1)
     # Q_U(0,0,a) and Q_Ω(0,0) both move from 0 to 0.5: the advantage is 0 and θ stays put.
     assert oc.q_omega[0, 0] == pytest.approx(0.5) and oc.q_u[0, 0].max() == pytest.approx(0.5)
     assert np.all(oc.theta == 0.0)
     plain = TabularOptionCritic(env, n_options=1, epsilon=0.0, baseline=False, seed=1)
-    plain.learn(1)
+    plain.learn(env, total_episodes=1)
     a = int(np.argmax(plain.q_u[0, 0]))
     np.testing.assert_allclose(plain.theta[0, 0], 0.25 * 0.5 * (np.eye(3)[a] - 1 / 3))
 
@@ -146,7 +151,7 @@ def test_baseline_subtracts_q_omega_from_the_policy_feedback():
 # ---------------------------------------------------------------- model, floors
 def test_sampler_reproduces_the_grid_model_and_rewards():
     env = GridWorld(start=None, goal=G1)
-    smp = _Sampler.from_env(env)
+    smp = ModelSampler.from_env(env)
     np.testing.assert_allclose(smp.probabilities(), env.P, atol=1e-15)
     R = np.zeros_like(env.R)
     for s in range(env.n_cells):
@@ -182,8 +187,9 @@ def test_floor_satisfies_bellman_optimality_and_its_policy_evaluation():
 
 # ---------------------------------------------------------------- learning, determinism, persistence
 def test_learns_the_four_rooms():
-    oc = TabularOptionCritic(GridWorld(start=None, goal=G1), n_options=4, seed=3)
-    steps = np.array([h["steps"] for h in oc.learn(400)])
+    env = GridWorld(start=None, goal=G1)
+    oc = TabularOptionCritic(env, n_options=4, seed=3)
+    steps = np.array([h["steps"] for h in oc.learn(env, total_episodes=400).episode_stats])
     floor = mean_floor(GridWorld(start=None, goal=G1))
     assert steps[:50].mean() > 4 * floor
     assert steps[300:].mean() < 0.25 * steps[:50].mean()
@@ -193,8 +199,9 @@ SCRIPT = """
 import numpy as np
 from worlds.grid import GridWorld
 from options.critic import TabularOptionCritic
-oc = TabularOptionCritic(GridWorld(start=None), n_options=4, seed=11)
-h = oc.learn(60)
+env = GridWorld(start=None)
+oc = TabularOptionCritic(env, n_options=4, seed=11)
+h = oc.learn(env, total_episodes=60).episode_stats
 print([x["steps"] for x in h], oc.q_u.sum().hex(), oc.theta.sum().hex(), oc.vartheta.sum().hex())
 """
 
@@ -206,24 +213,31 @@ def test_same_seed_same_numbers_in_new_processes_whatever_the_hash_seed():
         outs.append(subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
                                    check=True, cwd=os.path.dirname(os.path.dirname(__file__))).stdout)
     assert outs[0] == outs[1] and len(outs[0]) > 50
-    other = TabularOptionCritic(GridWorld(start=None), n_options=4, seed=12)
-    assert str([x["steps"] for x in other.learn(60)]) not in outs[0]
+    env = GridWorld(start=None)
+    other = TabularOptionCritic(env, n_options=4, seed=12)
+    assert str([x["steps"] for x in other.learn(env, total_episodes=60).episode_stats]) not in outs[0]
 
 
 def test_save_load_round_trip(tmp_path):
     env = GridWorld(start=None, goal=G1)
     oc = TabularOptionCritic(env, n_options=3, seed=5, baseline=True)
-    oc.learn(30)
+    oc.learn(env, total_episodes=30)
     path = oc.save(tmp_path / "oc")
-    back = TabularOptionCritic.load(path, env)
+    back = TabularOptionCritic.load(path, env=env)
     for name in ("q_u", "q_omega", "theta", "vartheta"):
         np.testing.assert_array_equal(getattr(back, name), getattr(oc, name))
-    assert back.config == oc.config and back.num_episodes == 30
+    assert back.config == oc.config and back.num_episodes == 30 and back.num_timesteps == oc.num_timesteps
+    assert back.episode_stats == oc.episode_stats
     for s in range(env.n_cells):
         for o in (None, 0, 2):
-            assert back.predict(s, o, deterministic=True) == oc.predict(s, o, deterministic=True)
+            assert back.predict(s, state=o) == oc.predict(s, state=o)
     with pytest.raises(CheckpointError, match="option_critic_tabular"):
-        TorchOptionCritic.load(path, ContinuousChain())
+        TorchOptionCritic.load(path, env=ContinuousChain())
+    small = Layout.from_string("#####\n#   #\n#####")
+    with pytest.raises(CheckpointError, match="not of shape"):
+        TabularOptionCritic.load(path, env=GridWorld(layout=small, start=None, goal=(1, 3)))
+    with pytest.raises(TypeError, match="env"):
+        TabularOptionCritic.load(path)
 
 
 def test_predict_keeps_the_running_option_unless_it_terminates():
@@ -232,11 +246,11 @@ def test_predict_keeps_the_running_option_unless_it_terminates():
     oc.q_omega[:, 2] = 1.0
     oc.vartheta[:, 0] = -50.0   # option 0 never ends
     oc.vartheta[:, 1] = 50.0    # option 1 always ends
-    assert all(oc.predict(s, 0)[1] == 0 for s in range(20))
-    assert all(oc.predict(s, 1, deterministic=True)[1] == 2 for s in range(20))
-    assert oc.predict(5, 0, episode_start=True, deterministic=True)[1] == 2
+    assert all(oc.predict(s, deterministic=False, state=0)[1] == 0 for s in range(20))
+    assert all(oc.predict(s, state=1)[1] == 2 for s in range(20))
+    assert oc.predict(5, state=0, episode_start=True)[1] == 2
     oc.theta[7, 0] = [0.0, 0.0, 0.0, 1.0]
-    assert oc.predict(7, 0, deterministic=True) == (3, 0)
+    assert oc.predict(7, state=0) == (3, 0)
 
 
 def test_bad_input_raises_specific_errors():
@@ -256,15 +270,109 @@ def test_bad_input_raises_specific_errors():
         oc.predict(104)
     with pytest.raises(ValueError, match="running option"):
         oc.predict(0, state=4)
-    with pytest.raises(ValueError, match="n_episodes"):
-        oc.learn(-1)
+    with pytest.raises(ValueError, match="total_episodes"):
+        oc.learn(env, total_episodes=-1)
+    with pytest.raises(ValueError, match="total_steps or total_episodes"):
+        oc.learn(env)
+    with pytest.raises(WorldError, match="3 states"):
+        oc.learn(GridWorld(layout=small, start=None, goal=(1, 3)), total_episodes=1)
+    assert oc.num_episodes == 0
 
 
-def test_callback_can_stop_learning():
-    oc = TabularOptionCritic(GridWorld(start=None), seed=0)
+def stop_after(n: int):
+    """A callback returning False on the n-th episode, and None or 0 (which must not stop) before."""
     seen = []
-    h = oc.learn(50, callback=lambda ep, stats: seen.append(ep) or ep < 4)
-    assert len(h) == 5 and seen == [0, 1, 2, 3, 4]
+
+    def callback(stats):
+        seen.append(stats)
+        return False if len(seen) == n else (None if len(seen) % 2 else 0)
+    return callback, seen
+
+
+@pytest.mark.parametrize("learner", ["tabular", "torch"])
+def test_callback_returning_false_stops_after_exactly_that_episode(learner):
+    if learner == "tabular":
+        env = GridWorld(start=None)
+        oc = TabularOptionCritic(env, seed=0)
+    else:
+        env = ContinuousChain()
+        oc = TorchOptionCritic(env, hidden=(8,), max_steps=30, seed=0)
+    callback, seen = stop_after(4)
+    oc.learn(env, total_episodes=50, callback=callback)
+    assert len(seen) == 4 and oc.num_episodes == 4 and seen == oc.episode_stats
+    assert oc.num_timesteps == sum(s["steps"] for s in seen)
+    oc.learn(env, total_episodes=3, callback=lambda stats: None)   # None does not stop
+    assert oc.num_episodes == 7
+
+
+@pytest.mark.parametrize("learner", ["tabular", "torch"])
+def test_step_budget_is_exact_and_cuts_the_last_episode(learner):
+    if learner == "tabular":
+        env = GridWorld(start=None)
+        oc = TabularOptionCritic(env, max_steps=40, seed=1)
+        budget = 1234
+    else:
+        env = ContinuousChain()
+        oc = TorchOptionCritic(env, hidden=(8,), max_steps=40, seed=1)
+        budget = 97
+    oc.learn(env, total_steps=budget)
+    stats = oc.episode_stats
+    assert oc.num_timesteps == budget == sum(s["steps"] for s in stats)
+    assert stats[-1]["truncated"] and not stats[-1]["success"] and stats[-1]["steps"] < 40
+    for s in stats[:-1]:   # an episode ends by success or by max_steps, never both
+        assert s["success"] != s["truncated"] and (s["success"] or s["steps"] == 40)
+        assert s["decisions"] == 1 + s["switches"]
+    oc.learn(env, total_steps=10, total_episodes=100)   # the tighter budget wins
+    assert oc.num_timesteps == budget + 10
+
+
+def test_masked_policy_is_the_renormalised_boltzmann():
+    theta = np.random.default_rng(0).normal(size=(3, 5))
+    mask = np.array([True, False, True, True, False])
+    p = boltzmann(theta, 0.3)
+    masked = boltzmann(theta, 0.3, mask)
+    np.testing.assert_allclose(masked, p * mask / (p * mask).sum(axis=-1, keepdims=True), rtol=1e-12)
+
+
+@pytest.mark.parametrize("learner", ["tabular", "torch"])
+def test_predict_respects_the_action_mask(learner):
+    if learner == "tabular":
+        oc = TabularOptionCritic(GridWorld(start=None), n_options=2, seed=0)
+        oc.theta[7, 0] = [0.0, 0.5, 0.2, 3.0]
+        obs, n_actions = 7, 4
+    else:
+        oc = TorchOptionCritic(ContinuousChain(), n_options=2, hidden=(8,), seed=0)
+        obs, n_actions = [0.3], 2
+    free, _ = oc.predict(obs, state=0)
+    mask = np.ones(n_actions, bool)
+    mask[free] = False
+    a, o = oc.predict(obs, mask, state=0)
+    assert o == 0 and a != free and mask[a]
+    if learner == "tabular":
+        assert a == 1     # the most probable allowed action
+    drawn = {oc.predict(obs, mask, deterministic=False, state=0)[0] for _ in range(300)}
+    assert drawn <= set(np.flatnonzero(mask)) and (learner == "torch" or len(drawn) == 3)
+    only = np.eye(n_actions, dtype=bool)[free]
+    assert all(oc.predict(obs, only, deterministic=False)[0] == free for _ in range(50))
+    with pytest.raises(ValueError, match="allows no action"):
+        oc.predict(obs, np.zeros(n_actions, bool))
+    with pytest.raises(ValueError, match="shape"):
+        oc.predict(obs, np.ones(n_actions + 1, bool))
+
+
+def test_tabular_save_load_continues_learning_identically(tmp_path):
+    env = GridWorld(start=None, goal=G1)
+    oc = TabularOptionCritic(env, n_options=3, seed=8)
+    oc.learn(env, total_episodes=25)
+    snapshot = copy.deepcopy(env)
+    back = TabularOptionCritic.load(oc.save(tmp_path / "oc"), env=snapshot)
+    oc.learn(env, total_episodes=25)
+    back.learn(snapshot, total_episodes=25)
+    assert back.episode_stats == oc.episode_stats and len(oc.episode_stats) == 50
+    for name in ("q_u", "q_omega", "theta", "vartheta"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(oc, name))
+    assert [back.predict(s, deterministic=False) for s in range(30)] == \
+        [oc.predict(s, deterministic=False) for s in range(30)]
 
 
 # ---------------------------------------------------------------- torch option-critic
@@ -293,7 +401,7 @@ def run_steps(oc, env, deterministic, episodes=5, limit=200) -> float:
         obs, _ = env.reset(seed=1000 + ep)
         option, t = None, 0
         while True:
-            a, option = oc.predict(obs, option, deterministic=deterministic)
+            a, option = oc.predict(obs, deterministic=deterministic, state=option)
             obs, _, term, _, _ = env.step(a)
             t += 1
             if term or t >= limit:
@@ -306,22 +414,44 @@ def test_torch_option_critic_learns_a_continuous_chain(tmp_path):
     env = ContinuousChain()
     oc = TorchOptionCritic(env, n_options=2, hidden=(32,), lr=3e-3, max_steps=200, seed=0)
     before = run_steps(oc, env, deterministic=False, episodes=20)
-    hist = oc.learn(40)
+    hist = oc.learn(env, total_episodes=40).episode_stats
     after = run_steps(oc, env, deterministic=True)
     assert before >= 25           # the untrained policy is a random walk
     assert after <= 15            # 10 moves are optimal
     assert np.mean([h["steps"] for h in hist[-10:]]) < np.mean([h["steps"] for h in hist[:5]])
     path = oc.save(tmp_path / "toc")
-    back = TorchOptionCritic.load(path, env)
+    back = TorchOptionCritic.load(path, env=env)
     for x in np.linspace(0, 1, 11):
         for o in (None, 0, 1):
-            assert back.predict([x], o, deterministic=True) == oc.predict([x], o, deterministic=True)
+            assert back.predict([x], state=o) == oc.predict([x], state=o)
+
+
+def test_torch_save_load_continues_learning_identically(tmp_path):
+    env = ContinuousChain()
+    oc = TorchOptionCritic(env, n_options=2, hidden=(16,), lr=3e-3, max_steps=60, seed=2)
+    oc.learn(env, total_episodes=3)
+    snapshot = copy.deepcopy(env)
+    back = TorchOptionCritic.load(oc.save(tmp_path / "toc"), env=snapshot)
+    assert back.optimizer.state_dict()["state"][0]["step"] == oc.optimizer.state_dict()["state"][0]["step"] > 0
+    oc.learn(env, total_steps=150)
+    back.learn(snapshot, total_steps=150)
+    assert back.episode_stats == oc.episode_stats and oc.num_timesteps == back.num_timesteps
+    for p, q in zip(oc.net.parameters(), back.net.parameters(), strict=True):
+        assert torch.equal(p, q)
+    assert [back.predict([x], deterministic=False) for x in np.linspace(0, 1, 20)] == \
+        [oc.predict([x], deterministic=False) for x in np.linspace(0, 1, 20)]
 
 
 def test_torch_option_critic_same_seed_same_numbers_and_errors():
-    runs = [[h["steps"] for h in TorchOptionCritic(ContinuousChain(), hidden=(8,), max_steps=50, seed=4).learn(3)]
-            for _ in range(2)]
+    def steps() -> list[int]:
+        env = ContinuousChain()
+        oc = TorchOptionCritic(env, hidden=(8,), max_steps=50, seed=4)
+        return [h["steps"] for h in oc.learn(env, total_episodes=3).episode_stats]
+
+    runs = [steps() for _ in range(2)]
     assert runs[0] == runs[1]
+    with pytest.raises(ValueError, match="observation size"):
+        TorchOptionCritic(ContinuousChain()).learn(gym.make("CartPole-v1"), total_episodes=1)
     with pytest.raises(ValueError, match="Discrete"):
         TorchOptionCritic(gym.make("Pendulum-v1"))
     with pytest.raises(ValueError, match="lr"):
