@@ -38,8 +38,9 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks._report import emit  # noqa: E402
-from examples.kitchen import (KitchenConfig, learn_high_level, load_skills, make_env,  # noqa: E402
-                              training_info)
+from options.kitchen import kitchen_world  # noqa: E402
+from skills.kitchen import load_skills  # noqa: E402
+from skillworks.experiments.kitchen import KitchenConfig, learn_high_level, training_info  # noqa: E402
 
 PLOT = ROOT / "docs" / "img" / "kitchen_hierarchy.png"
 
@@ -48,7 +49,7 @@ def _hier_seed(args: tuple[int, int, int, int, int, int]) -> dict:
     seed, episodes, eval_every, eval_episodes, max_episode_steps, n_blocks = args
     cfg = KitchenConfig(mode="grip", n_blocks=n_blocks, episodes=episodes, eval_every=eval_every,
                         eval_episodes=eval_episodes, max_episode_steps=max_episode_steps, seeds=1)
-    skills = load_skills("grip", make_env("grip", n_blocks, max_episode_steps))
+    skills = load_skills("grip", kitchen_world("grip", n_blocks, max_episode_steps))
     skill_steps = int(training_info("grip").get("skill_steps", 0))
     t = time.time()
     res = learn_high_level(cfg, skills, seed)
@@ -80,7 +81,7 @@ def kitchen_hierarchical(seeds: int = 5, episodes: int = 100, eval_every: int = 
 
 
 def _ppo_eval(model, n_episodes: int, seed: int, max_episode_steps: int, n_blocks: int) -> float:
-    env = make_env("grip", n_blocks, max_episode_steps, reward="dense")
+    env = kitchen_world("grip", n_blocks, max_episode_steps, reward="dense")
     cleared = 0
     for ep in range(n_episodes):
         obs, _ = env.reset(seed=seed + ep)
@@ -117,7 +118,8 @@ def _ppo_seed(args: tuple[int, int, int, int, int, int, int]) -> dict:
             return True
 
     t = time.time()
-    venv = make_vec_env(lambda: make_env("grip", n_blocks, max_episode_steps, reward="dense"), n_envs=n_envs, seed=seed)
+    venv = make_vec_env(lambda: kitchen_world("grip", n_blocks, max_episode_steps, reward="dense"), n_envs=n_envs,
+                        seed=seed)
     model = PPO("MlpPolicy", venv, seed=seed, n_steps=256, batch_size=256, verbose=0, device="cpu")
     cb = Checkpoints([int(budget_steps * (k + 1) / checkpoints) for k in range(checkpoints)])
     model.learn(total_timesteps=budget_steps, callback=cb)

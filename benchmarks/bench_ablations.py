@@ -1,7 +1,7 @@
 """Ablation-runner benchmark (issue 7): the hallway suite's wall time and the runner's overhead per run.
 
 Figures, from one run of the built-in ``hallway-options`` suite (5 variants × 10 seeds,
-examples/ablations.py) on the local backend with 2 worker processes (both cores busy),
+skillworks/experiments/ablations.py) on the local backend with 2 worker processes (both cores busy),
 into a fresh temporary sweep folder:
 
 * ``hallway_suite_seconds`` — wall-clock seconds of the whole sweep: validation, pool
@@ -34,8 +34,8 @@ try:
 except ImportError:  # run as a script: benchmarks/ is on sys.path
     from _report import emit
 
-from examples.ablations import suite
-from examples.sweep import Sweep
+from skillworks.experiments.ablations import suite
+from skillworks.sweep import Sweep
 
 SUITE = "hallway-options"
 SEEDS = 10

@@ -13,7 +13,7 @@ machine slows both sides alike rather than whichever runs while it peaks):
 * ``smdp_q_g1_episodes`` — SMDP Q-learning over the eight hallway options, goal G1,
   deterministic moves, ε = 0.1, α = 1/8: the median over ``Q_SEEDS`` seeds of the episodes
   until the greedy policy's exact expected steps from the start are ≤ 1.1 × the optimal
-  expected steps (:func:`examples.hallway.episodes_to_near_optimal`).  Peer: simpleoptions'
+  expected steps (:func:`skillworks.experiments.hallway.episodes_to_near_optimal`).  Peer: simpleoptions'
   median of 3 episodes as recorded in SPEC §8 (not re-run here).  Ratio = ours / peer.
 * ``hallway_replication_seconds`` — wall time of ``skillworks hallway`` on its defaults
   (planning + 30 seeds × 6 learning runs on 2 worker processes).  No peer.
@@ -149,7 +149,7 @@ SIMPLEOPTIONS_EPISODES = 3.0
 
 def smdp_q_g1_episodes(seeds: int = Q_SEEDS) -> float:
     """Figure ``smdp_q_g1_episodes``: median episodes to a near-optimal greedy policy (G1, deterministic)."""
-    from examples.hallway import episodes_to_near_optimal
+    from skillworks.experiments.hallway import episodes_to_near_optimal
 
     episodes = [episodes_to_near_optimal(seed) for seed in range(seeds)]
     never = sum(e is None for e in episodes)
@@ -167,7 +167,7 @@ def hallway_replication_seconds() -> float:
     """Figure ``hallway_replication_seconds``: wall time of the hallway example on its defaults."""
     import tempfile
 
-    from examples.hallway import HallwayConfig, run
+    from skillworks.experiments.hallway import HallwayConfig, run
 
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()

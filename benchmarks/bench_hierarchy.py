@@ -88,14 +88,15 @@ def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, ppo
     ``start="corner"`` starts every episode in the paper's upper-left corner instead of a random cell;
     its figures are named ``fourrooms_corner_success`` and ``fourrooms_corner_flat_ppo_success``.
     """
-    from examples.hallway_continuous import STARTS, ContinuousConfig, learn_and_evaluate, load_skills, make_options
+    from skills.hallway import load_hallway_skills
+    from skillworks.experiments.hallway_continuous import STARTS, ContinuousConfig, learn_and_evaluate, make_options
 
     lines = []
     tag = "fourrooms" if start == "random" else f"fourrooms_{start}"
     print(f"== continuous four rooms (pymunk), goal G1, {start} starts ==")
     per_kind = {}
     for kind in ("dmp", "stable_linear"):
-        skills, meta = load_skills(kind)
+        skills, meta = load_hallway_skills(kind)
         config = ContinuousConfig(skills=kind, episodes=episodes, eval_episodes=eval_episodes, seeds=seeds,
                                   start=start)
         options = make_options(skills, time_limit=config.time_limit)
@@ -112,7 +113,9 @@ def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, ppo
               f"(median {np.median(success):.3f}); steps: skills {meta['training_steps']} + high level "
               f"{int(np.median(learn_steps))} (median) = {total}  [{time.perf_counter() - t0:.1f} s]")
     # imitation only: DMPs fitted to planner demonstrations (no env step), no ES refinement
-    from examples.hallway_continuous import FOUR_ROOMS, hallway_regions, imitated_dmp
+    from options.regions import hallway_regions
+    from skills.hallway import imitated_dmp
+    from worlds.layouts import FOUR_ROOMS
 
     rng = np.random.default_rng(0)
     imitated = [imitated_dmp(FOUR_ROOMS, room, target, rng) for room, target, _, _ in hallway_regions(FOUR_ROOMS)]

@@ -10,17 +10,24 @@ For every room and every hallway ``h`` opening onto it there is one option:
   the target hallway, the other hallways, other rooms.
 
 On the four rooms this gives the paper's eight options (two per room).
+
+On the continuous worlds the same options run skills (any objects with ``act(obs)``):
+:func:`skill_hallway_options` wraps one skill per :func:`~options.regions.hallway_regions`
+entry, and :func:`goal_option` one that goes to a goal cell inside a room.
 """
 
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from worlds.layout import MOVES, Cell, Layout
 
-from .option import TabularOption
+from .option import Option, TabularOption
+from .regions import goal_regions, hallway_regions
 
 
 def hallway_options(layout: Layout) -> list[TabularOption]:
@@ -47,6 +54,25 @@ def hallway_options(layout: Layout) -> list[TabularOption]:
             name = f"room {room_id} -> hallway {target}"
             out.append(TabularOption(name, init, actions, beta))
     return out
+
+
+def skill_hallway_options(skills: Sequence[Any], layout: Layout, time_limit: int = 60) -> list[Option]:
+    """One option per (room, hallway of that room) running ``skills[i]``, ordered as :func:`hallway_regions`.
+
+    Initiation: the room or its other hallways; termination: the target hallway reached,
+    or the room left; at most ``time_limit`` steps.
+    """
+    regions = hallway_regions(layout)
+    if len(skills) != len(regions):
+        raise ValueError(f"{len(skills)} skills for {len(regions)} hallway options")
+    return [Option.from_skill(s, init, term, time_limit, name=f"room {room} -> hallway {target}")
+            for s, (room, target, init, term) in zip(skills, regions)]
+
+
+def goal_option(skill: Any, layout: Layout, goal: Cell, time_limit: int = 60) -> Option:
+    """An option running ``skill`` to ``goal`` inside a room (regions: :func:`~options.regions.goal_regions`)."""
+    room, init, term = goal_regions(layout, goal)
+    return Option.from_skill(skill, init, term, time_limit, name=f"room {room} -> goal {goal}")
 
 
 def _distances_to(layout: Layout, target: Cell, room: set[Cell]) -> dict[Cell, int]:

@@ -333,3 +333,23 @@ def hallway_regions(layout: Layout, position: Position = (0, 1)) -> list[tuple[i
             term = at_hallway(layout, target, position) | elsewhere
             out.append((room_id, target, init, term))
     return out
+
+
+def goal_regions(layout: Layout, goal: Cell, position: Position = (0, 1)) -> tuple[int, Region, Region]:
+    """``(room, initiation, termination)`` of an option that goes to ``goal``, a cell inside a room.
+
+    Initiation: in the goal's room or at one of its hallways.  Termination: at the goal,
+    or away from the room (in another room, or a hallway that does not open onto it).
+    """
+    room = layout.room_of(goal)
+    if room is None:
+        raise RegionError(f"goal {goal} is not inside a room (a hallway goal is reached by the hallway options)")
+    doors = [h for h in layout.hallways if room in layout.hallway_rooms[h]]
+    init = in_room(layout, room, position)
+    for h in doors:
+        init = init | at_hallway(layout, h, position)
+    away = [c for c in layout.cells if layout.room_of(c) not in (room, None)
+            or (c in layout.hallway_rooms and c not in doors)]
+    term = in_cells(layout, [goal], name=f"at goal {goal}", position=position) | in_cells(
+        layout, away, name="away", position=position)
+    return room, init, term

@@ -37,12 +37,16 @@ its half diagonal, the skills and their flat parameters (searched by ES,
   ``α = max(0, cos∠(b − p, n̂))³``: it pushes only from behind, else slides to ``c`` first.
 
 Every skill saves and loads through :mod:`options.checkpoint` (:meth:`Skill.save`);
-:func:`load_skill` loads any of them by the file's kind.
+:func:`load_skill` loads any of them by the file's kind.  :data:`SKILL_SETS` names the
+skills of each mode (``grip``: approach, grasp, carry, place; ``push``: approach, push);
+:func:`make_skill` builds one for a given kitchen and :func:`load_skills` a mode's set with
+trained gains (the shipped ones of :mod:`skills.trained`, or a folder's).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from functools import lru_cache
 from typing import Any, ClassVar
 
@@ -51,22 +55,19 @@ from scipy.ndimage import distance_transform_edt
 from scipy.sparse.csgraph import dijkstra, shortest_path
 from scipy.sparse import csr_matrix
 
+from worlds.kitchen import obs_layout
 from worlds.layout import Layout
 
+from . import trained
 from .base import Skill
 
 __all__ = ["Router", "KitchenSkill", "Approach", "Grasp", "Carry", "Place", "PushApproach", "Push",
-           "SKILL_CLASSES", "obs_layout", "load_skill"]
+           "SKILL_CLASSES", "SKILL_SETS", "obs_layout", "load_skill", "make_skill", "trained_kinds",
+           "trained_file", "load_skills"]
 
 
 REPULSION = 4.0
 """Gain (1/s) of the push away from walls closer than a route's clearance (:meth:`Router.repulsion`)."""
-
-
-def obs_layout(n_blocks: int, gripper: bool) -> tuple[int, int]:
-    """``(first block index, first target index)`` in the kitchen observation."""
-    b0 = 5 if gripper else 4
-    return b0, b0 + 4 * n_blocks
 
 
 class Router:
@@ -515,3 +516,51 @@ def load_skill(path) -> KitchenSkill:
         raise checkpoint.CheckpointError(f"{path}: holds {meta.get('kind')!r}, not a kitchen skill "
                                          f"({sorted(SKILL_CLASSES)})")
     return cls.load(path)
+
+
+SKILL_SETS: dict[str, dict[str, type[KitchenSkill]]] = {
+    "grip": {"approach": Approach, "grasp": Grasp, "carry": Carry, "place": Place},
+    "push": {"approach": PushApproach, "push": Push},
+}
+"""The skills of each kitchen mode in chain order: with the gripper (``grip``) or pushing (``push``)."""
+
+
+def _skill_class(mode: str, kind: str) -> type[KitchenSkill]:
+    if mode not in SKILL_SETS:
+        raise ValueError(f"unknown mode {mode!r}; choose from {list(SKILL_SETS)}")
+    if kind not in SKILL_SETS[mode]:
+        raise ValueError(f"mode {mode!r} has no skill {kind!r} (skills: {list(SKILL_SETS[mode])})")
+    return SKILL_SETS[mode][kind]
+
+
+def make_skill(mode: str, kind: str, env: Any, block: int = 0, params=None) -> KitchenSkill:
+    """A fresh skill of ``kind`` for ``block`` in the kitchen ``env`` (default gains unless ``params``)."""
+    e = env.unwrapped
+    return _skill_class(mode, kind)(block, e.n_blocks, e.gripper, str(e.layout), params=params,
+                                    max_speed=e.max_speed, radius=e.radius, block_size=float(e.block_sizes[0]))
+
+
+def trained_kinds(mode: str) -> tuple[str, ...]:
+    """The skills of ``mode`` that have gains to train (the others are fixed actions)."""
+    return tuple(kind for kind in SKILL_SETS[mode] if _skill_class(mode, kind).PARAMS)
+
+
+def trained_file(mode: str, kind: str) -> str:
+    """File name of a trained skill: ``kitchen_<mode>_<kind>.npz``."""
+    return f"kitchen_{mode}_{kind}.npz"
+
+
+def load_skills(mode: str, env: Any, directory: str | os.PathLike | None = None) -> dict[str, KitchenSkill]:
+    """The skills of ``mode`` for block 0 of ``env`` (:meth:`KitchenSkill.for_block` for the others).
+
+    Kinds with gains take them from ``directory`` (default: the shipped skills); the fixed
+    actions are built fresh.
+    """
+    src = trained.source(directory)
+    out = {}
+    for kind in SKILL_SETS[mode]:
+        params = None
+        if kind in trained_kinds(mode):
+            params = trained.load(src.joinpath(trained_file(mode, kind)), load_skill).get_params()
+        out[kind] = make_skill(mode, kind, env, 0, params)
+    return out

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import inspect
 import io
 import re
 import sys
@@ -170,5 +171,5 @@ def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[st
 
 
 def doc_summary(doc: str | None) -> str:
-    """The first paragraph of a docstring, for a command's ``--help``."""
-    return (doc or "").strip().split("\n\n")[0]
+    """The first paragraph of a docstring as plain text, for a command's ``--help``."""
+    return inspect.cleandoc(doc or "").split("\n\n")[0].replace("``", "")

@@ -1,4 +1,4 @@
-"""Run folders: the on-disk record of one experiment.
+"""Run folders: the on-disk record of one experiment, and where a run goes by default.
 
 A run folder holds::
 
@@ -22,10 +22,16 @@ import io
 import json
 import math
 import os
+import time
 from pathlib import Path
 from typing import Any, Iterable
 
-__all__ = ["RunFolderError", "CsvLog", "RunFolder", "to_config_dict"]
+__all__ = ["RunFolderError", "CsvLog", "RunFolder", "to_config_dict", "default_run_dir"]
+
+
+def default_run_dir(command: str) -> Path:
+    """``runs/<command>-<YYYYmmdd-HHMMSS>`` under the current directory: where a run goes without ``--out``."""
+    return Path("runs") / f"{command}-{time.strftime('%Y%m%d-%H%M%S')}"
 
 
 class RunFolderError(ValueError):
@@ -194,8 +200,6 @@ class _TensorBoard:
         self.step_key, self.group_keys = step_key, group_keys
 
     def add(self, row: dict[str, Any], index: int) -> None:
-        import time
-
         step = row.get(self.step_key, index)
         prefix = "/".join(f"{k}={row[k]}" for k in self.group_keys if k in row)
         values = []
@@ -338,9 +342,10 @@ class RunFolder:
 
 
 def run_from_args(config_cls: type, run: Any, args: Any) -> dict[str, Any]:
-    """The CLI tail of every example: ``config_cls`` from the parsed ``args`` (fields by name,
-    lists as tuples), ``run(config, args.run_dir, progress=not args.quiet)``, then print its
-    ``summary.md`` and run folder."""
+    """An argparse tail: ``config_cls`` from the parsed ``args`` (fields by name, lists as
+    tuples), ``run(config, args.run_dir, progress=not args.quiet)``, then print its
+    ``summary.md`` and run folder (:mod:`skillworks.experiments.option_critic` still uses it;
+    the other experiments go through :func:`skillworks.commands.experiment_main`)."""
     names = {f.name for f in dataclasses.fields(config_cls)}
     config = config_cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in vars(args).items() if k in names})
     summary = run(config, args.run_dir, progress=not args.quiet)

@@ -1,9 +1,9 @@
-"""Course reproductions that fit the test budget (the rest: examples/course.py, results in the README)."""
+"""Course reproductions that fit the test budget (the rest: skillworks course, results in the README)."""
 
 import numpy as np
 import pytest
 
-from examples import course
+from skillworks.experiments import course
 
 
 @pytest.mark.slow

@@ -7,13 +7,13 @@ import re
 import numpy as np
 import pytest
 
-from examples.hallway_continuous import (
-    ContinuousConfig, DiskBatch, learn_and_evaluate, load_skills, make_options, option_geometry, population_policy,
-    rollout_batch, sample_starts, train_skill, wrap,
-)
 from options.execution import run_option
 from options.option import InitiationError
 from options.regions import hallway_regions
+from skills.hallway import load_hallway_skills, velocity_skill
+from skillworks.experiments.hallway_continuous import ContinuousConfig, learn_and_evaluate, make_options
+from skillworks.experiments.hallway_skills import (DiskBatch, option_geometry, population_policy, rollout_batch,
+                                                   sample_starts, train_skill)
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layouts import FOUR_ROOMS as L
 from worlds.physics import cell_center
@@ -23,7 +23,7 @@ KINDS = ("dmp", "stable_linear")
 
 @pytest.fixture(scope="module", params=KINDS)
 def shipped(request):
-    skills, meta = load_skills(request.param)
+    skills, meta = load_hallway_skills(request.param)
     return request.param, skills, meta
 
 
@@ -56,7 +56,7 @@ def test_shipped_skills_reach_their_hallway_from_held_out_starts_in_the_env(ship
 
 
 def test_termination_fires_at_the_subgoal():
-    skills, _ = load_skills("dmp")
+    skills, _ = load_hallway_skills("dmp")
     options = make_options(skills)
     env = FourRoomsEnv()
     room, target, init, term = hallway_regions(L)[0]
@@ -70,7 +70,7 @@ def test_termination_fires_at_the_subgoal():
 
 
 def test_options_refuse_to_start_outside_their_initiation_set():
-    skills, _ = load_skills("dmp")
+    skills, _ = load_hallway_skills("dmp")
     options = make_options(skills)
     env = FourRoomsEnv()
     obs, _ = env.reset(seed=0, options={"start": (9, 9)})          # room 3
@@ -84,13 +84,13 @@ def test_options_refuse_to_start_outside_their_initiation_set():
 
 def test_training_simulator_is_the_env_and_the_population_policy_is_the_skill():
     """One disk of DiskBatch follows FourRoomsEnv exactly; the batched DMP commands equal the wrapped skill's."""
-    skills, _ = load_skills("dmp")
+    skills, _ = load_hallway_skills("dmp")
     skill = skills[1]
     env = FourRoomsEnv()
     obs, _ = env.reset(seed=0, options={"start": (2, 4)})
     P0, V0 = obs[None, :2].astype(float), np.zeros((1, 2))
     policy = population_policy(skill, skill.get_params()[None], P0, V0, 30)
-    actor = wrap(skill)
+    actor = velocity_skill(skill)
     actor.reset(obs)
     batch = DiskBatch(L, P0, V0)
     for k in range(30):
@@ -128,7 +128,7 @@ def test_training_a_skill_records_its_steps_and_is_reproducible(kind):
 
 
 def test_high_level_learns_to_reach_the_goal_with_shipped_options():
-    skills, _ = load_skills("dmp")
+    skills, _ = load_hallway_skills("dmp")
     config = ContinuousConfig(episodes=40, eval_episodes=10)
     for name in ("smdp_q", "linear_q", "pg"):
         res = learn_and_evaluate(name, config, make_options(skills), seed=0)
@@ -157,7 +157,7 @@ def test_one_dmp_parameterised_by_each_option_reaches_each_target():
 def test_a_mid_room_goal_gets_its_own_option_and_is_reached():
     """G2 lies inside a room: the hallway options cannot end there, the added goal option can."""
     from worlds.layouts import G2
-    skills, _ = load_skills("dmp")
+    skills, _ = load_hallway_skills("dmp")
     options = make_options(skills, goal=G2)
     assert len(options) == 9 and options[-1].name == f"room 3 -> goal {G2}"
     config = ContinuousConfig(goal="G2", episodes=40, eval_episodes=10)

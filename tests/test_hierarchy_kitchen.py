@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
-from examples.kitchen import (SKILLS, TIME_LIMITS, BlockStatus, HeldBlock, KitchenView, clear_counter,
-                              evaluate_skill, kitchen_options, load_skills, main, make_env, make_skill)
 from options import checkpoint
 from options.execution import run_option
+from options.kitchen import (TIME_LIMITS, BlockStatus, HeldBlock, KitchenView, clear_counter, kitchen_options,
+                             kitchen_world)
 from options.option import InitiationError
-from skills.kitchen import Approach, Carry, Router, load_skill
+from skills.kitchen import SKILL_SETS, Approach, Carry, Router, load_skill, load_skills, make_skill
+from skillworks.experiments.kitchen import evaluate_skill, main
 from worlds.kitchen import KITCHEN, KitchenEnv
 
 SINK, SHELF, BIN = (1, 1), (1, 10), (8, 1)  # one cell inside each default target region
@@ -18,7 +21,7 @@ SINK, SHELF, BIN = (1, 1), (1, 10), (8, 1)  # one cell inside each default targe
 
 @pytest.fixture(scope="module")
 def kit():
-    env = make_env("grip")
+    env = kitchen_world("grip")
     skills = load_skills("grip", env)
     view = KitchenView(env)
     opts = kitchen_options(env, skills, view)
@@ -45,7 +48,7 @@ def test_terminations_fire_at_their_subgoals(kit):
     rng = np.random.default_rng(0)
     obs, _ = env.reset(seed=11)
     trail = []
-    for kind in SKILLS["grip"]:
+    for kind in SKILL_SETS["grip"]:
         o = opts[f"{kind} block 1"]
         res = run_option(env, obs, o, 0.99, rng)
         obs = res.next_obs
@@ -66,7 +69,7 @@ def test_terminations_fire_at_their_subgoals(kit):
                                               ("push", "approach", 0.75), ("push", "push", 0.75)])
 def test_shipped_skills_reach_their_subgoal_from_held_out_starts(mode, kind, rate):
     """Measured on 200 other held-out starts: grip approach 1.00, carry 1.00; push approach 0.955, push 0.984."""
-    env = make_env(mode)
+    env = kitchen_world(mode)
     skills = load_skills(mode, env)
     r = evaluate_skill(mode, kind, skills[kind], env, range(9_000_000, 9_000_012), skills, np.random.default_rng(1))
     assert r["starts"] >= 10
@@ -135,7 +138,7 @@ def test_router_goes_around_the_island():
 
 
 def test_bad_input_is_named():
-    env = make_env("grip")
+    env = kitchen_world("grip")
     with pytest.raises(ValueError, match="unknown mode"):
         make_skill("fly", "approach", env)
     with pytest.raises(ValueError, match="no skill 'push'"):
@@ -148,10 +151,11 @@ def test_bad_input_is_named():
         Carry(0, 3, True, str(KITCHEN), params=[1.0])
 
 
-def test_example_writes_its_run_folder(tmp_path):
+def test_experiment_writes_its_run_folder(tmp_path):
     out = tmp_path / "run"
-    summary = main(["--seeds", "1", "--episodes", "4", "--eval-every", "2", "--eval-episodes", "2",
-                    "--heldout-starts", "3", "--out", str(out)])
+    assert main(["--seeds", "1", "--episodes", "4", "--eval-every", "2", "--eval-episodes", "2",
+                 "--heldout-starts", "3", "--out", str(out), "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
     for name in ("config.json", "metrics.csv", "eval.csv", "skills.csv", "summary.md", "summary.json",
                  "plots/learning.png"):
         assert (out / name).exists(), name
@@ -163,7 +167,7 @@ def test_example_writes_its_run_folder(tmp_path):
 
 @pytest.mark.parametrize("learner", ["smdp_q", "pg"])
 def test_high_level_learners_run_over_the_options(kit, learner):
-    from examples.kitchen import KitchenConfig, learn_high_level
+    from skillworks.experiments.kitchen import KitchenConfig, learn_high_level
 
     _, skills, _, _ = kit
     cfg = KitchenConfig(learner=learner, episodes=3, eval_every=3, eval_episodes=2, seeds=1)
@@ -179,7 +183,7 @@ def test_kitchen_options_env_passes_check_env_and_maskable_ppo_runs_on_it(kit):
     from gymnasium.utils.env_checker import check_env
     from sb3_contrib import MaskablePPO
 
-    from examples.kitchen import high_level_env
+    from options.kitchen import high_level_env
 
     _, skills, _, _ = kit
     env, status = high_level_env("grip", skills, max_episode_steps=120)
@@ -190,3 +194,19 @@ def test_kitchen_options_env_passes_check_env_and_maskable_ppo_runs_on_it(kit):
     obs, info = env.reset(seed=1)
     action, _ = model.predict(obs, action_masks=info["action_mask"], deterministic=True)
     assert info["action_mask"][int(action)]
+
+
+def test_view_reads_the_world_through_its_public_accessors():
+    world = kitchen_world("grip")
+    base = world.unwrapped
+    view = KitchenView(world)
+    masks = base.block_target_masks()
+    assert masks.shape == (base.n_blocks, base.layout.height, base.layout.width)
+    for i, name in enumerate(base.assignment):
+        assert {tuple(c) for c in np.argwhere(masks[i])} == set(base.target_cells[name])
+    for seed in range(5):
+        obs, _ = world.reset(seed=seed, options={"blocks": [SINK, SHELF, (6, 9)]} if seed == 0 else None)
+        assert view.done(obs).tolist() == base.blocks_in_target().tolist()
+    cells = base.spawn_cells
+    cells.clear()                                          # a copy: the world's own list is untouched
+    assert base.spawn_cells and not set(base.spawn_cells) & {c for v in base.target_cells.values() for c in v}

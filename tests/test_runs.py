@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from examples.plots import mean_ci, plot_curves, summary_table
-from examples.runs import CsvLog, RunFolder, RunFolderError
+from skillworks.plots import mean_ci, plot_curves, summary_table
+from skillworks.runs import CsvLog, RunFolder, RunFolderError
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -91,7 +91,7 @@ def test_torn_header_leaves_an_empty_log(tmp_path):
 
 _WRITER = """
 import sys
-from examples.runs import RunFolder
+from skillworks.runs import RunFolder
 folder = RunFolder(sys.argv[1], {"n": 1}, tensorboard=False)
 i = len(folder.rows())
 while True:

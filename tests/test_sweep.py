@@ -1,7 +1,7 @@
 """Sweep runner: validation before running, exact resume after SIGTERM/SIGKILL, retries, Ray = local.
 
 The example swept here is the tiny fake below (``example = "tests.test_sweep"``), so these
-tests do not depend on the speed of the real examples.
+tests do not depend on the speed of the real experiments.
 """
 
 from __future__ import annotations
@@ -19,8 +19,8 @@ from typing import Literal
 import numpy as np
 import pytest
 
-from examples.runs import CsvLog, RunFolder, RunFolderError
-from examples.sweep import Sweep, SweepConfigError, SweepSpec, load_spec, resolve_example, summarize
+from skillworks.runs import CsvLog, RunFolder, RunFolderError
+from skillworks.sweep import Sweep, SweepConfigError, SweepSpec, load_spec, resolve_example, summarize
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -167,8 +167,8 @@ def _spawn_sweep(tmp_path: Path) -> tuple[subprocess.Popen, Path]:
     spec.write_text(json.dumps(spec_dict(base={"episodes": 6, "delay": 0.08})))
     out = tmp_path / "sweep"
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-m", "examples.sweep", str(spec), "--out", str(out),
-                             "--workers", "2", "--no-progress"], cwd=ROOT, env=env,
+    proc = subprocess.Popen([sys.executable, "-m", "skillworks.sweep", str(spec), "--out", str(out),
+                             "--workers", "2", "--quiet"], cwd=ROOT, env=env,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     return proc, out
 
@@ -301,13 +301,13 @@ def test_ray_backend_gives_the_same_numbers_as_local(tmp_path, reference):
 
 
 def test_worker_on_a_node_without_the_sweep_folder_ships_files_back(tmp_path):
-    from examples.sweep import _execute, _Task
+    from skillworks.sweep.tasks import Task, execute
 
     out = tmp_path / "s"
     sweep = Sweep(SweepSpec.from_dict(spec_dict(seeds=1)), out, workers=1, progress=False)
     sweep.run()
-    task = _Task("tests.test_sweep", "up", 0, {"seed": 0, "episodes": 6, "mode": "up"}, str(out), "another-id", 1)
-    reply = _execute(task)
+    task = Task("tests.test_sweep", "up", 0, {"seed": 0, "episodes": 6, "mode": "up"}, str(out), "another-id", 1)
+    reply = execute(task)
     assert reply["ok"] and sorted(reply["files"]) == ["config.json", "metrics.csv", "result.json"]
     assert not (out / "runs" / "up" / "seed_0.partial").exists()
     assert json.loads(reply["files"]["result.json"])["scalars"] == {
@@ -315,8 +315,8 @@ def test_worker_on_a_node_without_the_sweep_folder_ships_files_back(tmp_path):
 
 
 def test_real_hallway_suite_runs_and_matches_direct_calls(tmp_path):
-    from examples.ablations import hallway, suite
-    from examples.hallway import HallwayConfig
+    from skillworks.experiments.ablations import hallway, suite
+    from skillworks.experiments.hallway import HallwayConfig
 
     data = suite("hallway-options", seeds=2).to_dict()
     data["base"] = {**data["base"], "episodes": 15}
@@ -334,9 +334,9 @@ def test_real_hallway_suite_runs_and_matches_direct_calls(tmp_path):
 
 
 def test_sweep_without_a_shared_folder_gives_the_same_results(tmp_path, reference, monkeypatch):
-    import examples.sweep as sweep_module
+    import skillworks.sweep.tasks as tasks_module
 
-    monkeypatch.setattr(sweep_module, "_same_sweep", lambda *a: False)   # forked workers inherit it
+    monkeypatch.setattr(tasks_module, "_same_sweep", lambda *a: False)   # forked workers inherit it
     out = tmp_path / "s"
     Sweep(SweepSpec.from_dict(spec_dict()), out, workers=2, progress=False).run()
     assert keyed(CsvLog(out / "results.csv").rows()) == reference
@@ -345,7 +345,7 @@ def test_sweep_without_a_shared_folder_gives_the_same_results(tmp_path, referenc
 
 
 def test_exact_policy_values_match_iterative_evaluation_of_the_primitive_mdp():
-    from examples.ablations import exact_policy_values
+    from skillworks.experiments.ablations import exact_policy_values
     from options.models import TabularMDP, option_models, primitive_options
     from worlds.grid import GridWorld
 
@@ -361,7 +361,7 @@ def test_exact_policy_values_match_iterative_evaluation_of_the_primitive_mdp():
 
 
 def test_estimator_suite_is_reproducible_and_learns(tmp_path):
-    from examples.ablations import PredictionConfig, prediction, suite
+    from skillworks.experiments.ablations import PredictionConfig, prediction, suite
 
     cfg = PredictionConfig(estimator="td-lambda", option_set="A+H", episodes=30, seed=2)
     a, b = prediction(cfg), prediction(cfg, run_dir=tmp_path / "r")
@@ -390,8 +390,8 @@ def test_worker_process_that_dies_is_recorded_and_the_pool_restarts(tmp_path, re
 
 @pytest.mark.slow
 def test_kitchen_suite_runs_and_matches_a_direct_call(tmp_path):
-    from examples.ablations import kitchen, suite
-    from examples.kitchen import KitchenConfig
+    from skillworks.experiments.ablations import kitchen, suite
+    from skillworks.experiments.kitchen import KitchenConfig
 
     tiny = {"episodes": 4, "eval_every": 2, "eval_episodes": 2, "heldout_starts": 2, "max_episode_steps": 100}
     data = suite("kitchen-skills", seeds=1).to_dict()

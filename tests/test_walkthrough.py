@@ -13,10 +13,11 @@ from pathlib import Path
 WALKTHROUGH = '''\
 import numpy as np
 from options.abstraction import RoomAbstraction
-from options.env import OptionsEnv, run_high_level
+from options.env import OptionsEnv
 from options.learners import QLearning
 from options.option import Option
 from options.regions import hallway_regions
+from options.smdp import evaluate
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Layout
 from worlds.physics import cell_center
@@ -45,8 +46,8 @@ options = [Option.from_skill(GoTo(cell_center(layout, hall)), start, stop, time_
 world = FourRoomsEnv(layout=layout, start="S", max_episode_steps=300)
 env = OptionsEnv(world, options, gamma=0.99, observation=RoomAbstraction(layout))
 agent = QLearning(env.observation_space.n, env.action_space.n, alpha=0.5, seed=0)
-run_high_level(env, agent, n_episodes=20, seed=0)                     # learn which option to run
-evals = run_high_level(env, agent, n_episodes=5, learn=False, deterministic=True)
+agent.learn(env, total_episodes=20)                                   # learn which option to run
+evals = evaluate(agent, env, n_episodes=5)                            # greedy episodes, no learning
 print("success:", np.mean([e["success"] for e in evals]), "steps:", evals[0]["steps"])
 '''
 

@@ -137,6 +137,12 @@ SLEEP_TIME = 0.5
 _HELD_GROUP = 1  # shape-filter group of the agent and the block it holds (no collisions inside a group)
 
 
+def obs_layout(n_blocks: int, gripper: bool) -> tuple[int, int]:
+    """``(first block index, first target index)`` in the kitchen observation (module docstring)."""
+    b0 = 5 if gripper else 4
+    return b0, b0 + 4 * n_blocks
+
+
 def _per_block(name: str, value: float | Sequence[float], n: int) -> list[float]:
     values = [float(value)] * n if np.isscalar(value) else [float(v) for v in value]
     if len(values) != n:
@@ -265,6 +271,15 @@ class KitchenEnv(physics.DiskWorld):
         """Boolean per block: all four corners lie in the cells of its target region."""
         p = self.block_poses()
         return self._corners_in_target(p[:, 0], p[:, 1], p[:, 2])
+
+    def block_target_masks(self) -> np.ndarray:
+        """``(n_blocks, H, W)`` booleans: the layout cells of block ``i``'s target region (a copy)."""
+        return self._target_masks[self._block_target]
+
+    @property
+    def spawn_cells(self) -> list[Cell]:
+        """The free cells outside every target region (where the agent and the blocks may start)."""
+        return list(self._spawn_cells)
 
     @property
     def held(self) -> int | None:

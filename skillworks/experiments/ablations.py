@@ -1,26 +1,25 @@
 """Built-in ablation suites, and ``skillworks ablate`` (suite name or sweep file).
 
-A suite is a sweep spec (see :mod:`examples.sweep`) kept here by name::
+A suite is a sweep spec (see :mod:`skillworks.sweep`) kept here by name::
 
     skillworks ablate --list                     # the suites and what they compare
     skillworks ablate hallway-options            # options vs primitives, 10 seeds, local processes
     skillworks ablate hallway-options --seeds 30 --workers 2
     skillworks ablate hallway-options --print > my.toml   # start a sweep file from a suite
     skillworks ablate my.toml --backend ray --ray-address auto
-    skillworks ablate my.toml --summarize        # plots + summary.md of a partial sweep
+    skillworks ablate my.toml --out runs/my --summarize   # plots + summary.md of a partial sweep
 
-``hallway-options`` and ``hallway-highlevel`` sweep :class:`examples.hallway.HallwayConfig`
+``hallway-options`` and ``hallway-highlevel`` sweep :class:`skillworks.experiments.hallway.HallwayConfig`
 through :func:`hallway`, which runs one seed of the replication's learning part and returns,
 per goal, the steps-per-episode curve (``steps_G1``) and its first/final values.
 ``hallway-estimators`` sweeps :class:`PredictionConfig` through :func:`prediction`: the
 shared estimators of :mod:`options.values` evaluating one policy over options, scored
-against its exact values. ``kitchen-skills`` sweeps :class:`examples.kitchen.KitchenConfig`
+against its exact values. ``kitchen-skills`` sweeps :class:`skillworks.experiments.kitchen.KitchenConfig`
 through :func:`kitchen` (greedy evaluation curves of the high level).
 """
 
 from __future__ import annotations
 
-import argparse
 import copy
 import dataclasses
 import json
@@ -28,16 +27,29 @@ import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 import numpy as np
+import tyro
 
-from examples.hallway import HallwayConfig
-from examples.runs import CsvLog
-from examples.sweep import SweepConfigError, SweepSpec, build_parser, load_spec, run_spec
-from examples.runs import RunFolderError
+from options import values
+from options.execution import run_option
+from options.models import TabularMDP, option_models
+from options.option import initiation_mask
+from worlds.grid import GridWorld
 
-__all__ = ["SUITES", "PredictionConfig", "exact_policy_values", "hallway", "kitchen", "prediction", "suite", "main"]
+from ..commands import UsageError, command_main, doc_summary, parse
+from ..runs import CsvLog, RunFolder, RunFolderError
+from ..sweep import SweepConfigError, SweepSpec, load_spec
+from ..sweep.cli import SweepArgs, run_spec, with_seeds
+from .hallway import GOALS, HallwayConfig, curves, make_options
+from .hallway import run as run_hallway
+
+if TYPE_CHECKING:  # the sweep imports the kitchen experiment only when a kitchen sweep runs
+    import skillworks.experiments.kitchen
+
+__all__ = ["SUITES", "PredictionConfig", "AblateArgs", "exact_policy_values", "hallway", "kitchen", "prediction",
+           "suite", "main"]
 
 
 def hallway(config: HallwayConfig, run_dir: str | os.PathLike | None = None, progress: bool = False) -> dict:
@@ -47,9 +59,7 @@ def hallway(config: HallwayConfig, run_dir: str | os.PathLike | None = None, pro
     ``first_steps_<goal>`` (episode 1) and ``final_steps_<goal>`` (mean of the last 10% of
     episodes); with several option sets in one run the keys end in ``_<option set>``.
     """
-    from examples.hallway import curves, run
-
-    run(config, run_dir, progress=progress)
+    run_hallway(config, run_dir, progress=progress)
     per_run = curves(CsvLog(Path(run_dir) / "metrics.csv").rows(), config)
     tail = max(1, config.episodes // 10)
     out: dict[str, Any] = {}
@@ -75,16 +85,27 @@ class PredictionConfig:
     """
 
     estimator: Literal["mc", "td0", "n-step", "td-lambda"] = "td0"
+    """Value estimator of :mod:`options.values`."""
     alpha: float = 0.1
+    """Step size."""
     lam: float = 0.9
+    """λ of TD(λ)."""
     n: int = 4
+    """n of n-step TD."""
     option_set: Literal["A", "H", "A+H"] = "H"
+    """Options the uniform policy picks among."""
     goal: Literal["G1", "G2"] = "G1"
+    """Goal cell."""
     gamma: float = 0.9
+    """Discount γ."""
     slip: float = 1 / 3
+    """Probability that another move replaces the intended one."""
     episodes: int = 300
+    """Episodes of evaluation."""
     max_steps: int = 10_000
+    """Primitive step limit of an episode."""
     seed: int = 0
+    """Seed."""
 
     def __post_init__(self):
         if self.episodes < 1 or self.max_steps < 1 or self.n < 1:
@@ -107,14 +128,6 @@ def exact_policy_values(models, terminal: np.ndarray) -> np.ndarray:
 
 def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = None, progress: bool = False) -> dict:
     """RMS error of ``V̂`` against the exact ``V^π`` after every episode (curve ``rms_error``)."""
-    from examples.hallway import GOALS, make_options
-    from examples.runs import RunFolder
-    from options import values
-    from options.execution import run_option
-    from options.models import TabularMDP, option_models
-    from options.option import initiation_mask
-    from worlds.grid import GridWorld
-
     env = GridWorld(goal=GOALS[config.goal], start=None, slip=config.slip)
     options = make_options(config.option_set, env.n_cells)
     mdp = TabularMDP.from_env(env)
@@ -154,14 +167,15 @@ def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = Non
     return {"final_rms_error": float(errors[-tail:].mean()), "rms_error": errors}
 
 
-def kitchen(config: examples.kitchen.KitchenConfig, run_dir: str | os.PathLike, progress: bool = False) -> dict:
+def kitchen(config: skillworks.experiments.kitchen.KitchenConfig, run_dir: str | os.PathLike,
+            progress: bool = False) -> dict:
     """One sweep cell of the kitchen experiment: greedy evaluations of the high level as curves.
 
     Returns ``cleared`` and ``eval_steps`` (per evaluation, mean over the config's own
     seeds; the x axis is every ``eval_every`` episodes), their final values, the fraction
     cleared before learning, and the primitive steps spent on skills and on the high level.
     """
-    from examples.kitchen import run
+    from .kitchen import run
 
     summary = run(config, run_dir, progress=progress)
     rows = CsvLog(Path(run_dir) / "eval.csv").rows()
@@ -179,7 +193,7 @@ SUITES: dict[str, dict[str, Any]] = {
     "hallway-options": {
         "description": "hallway options vs primitives (A, H, A+H) with the paper's stochastic moves, "
                        "and A vs H with deterministic moves",
-        "example": "examples.ablations:hallway",
+        "example": "skillworks.experiments.ablations:hallway",
         "seeds": 10,
         "base": _HALLWAY_BASE,
         "variants": {
@@ -193,7 +207,7 @@ SUITES: dict[str, dict[str, Any]] = {
     "hallway-estimators": {
         "description": "Monte Carlo vs TD(0) vs n-step TD vs TD(λ) evaluating the uniform policy over A+H "
                        "(RMS error against the exact option-model values)",
-        "example": "examples.ablations:prediction",
+        "example": "skillworks.experiments.ablations:prediction",
         "seeds": 10,
         "base": {"option_set": "A+H", "episodes": 200, "alpha": 0.1},
         "variants": {
@@ -206,7 +220,7 @@ SUITES: dict[str, dict[str, Any]] = {
     "hallway-highlevel": {
         "description": "Q-learning vs SARSA vs policy gradient (REINFORCE, options.gradient) as the high-level "
                        "learner over A+H",
-        "example": "examples.ablations:hallway",
+        "example": "skillworks.experiments.ablations:hallway",
         "seeds": 10,
         "base": {**_HALLWAY_BASE, "option_sets": ["A+H"]},
         "variants": {
@@ -218,7 +232,7 @@ SUITES: dict[str, dict[str, Any]] = {
     "kitchen-skills": {
         "description": "kitchen: gripper skills (approach/grasp/carry/place) vs pushing skills, "
                        "SMDP Q-learning over the shipped skills' options",
-        "example": "examples.ablations:kitchen",
+        "example": "skillworks.experiments.ablations:kitchen",
         "seeds": 5,
         "base": {"seeds": 1, "gif": False, "episodes": 100},
         "variants": {
@@ -263,35 +277,43 @@ def _toml(spec: SweepSpec) -> str:
     return "\n".join(lines) + "\n"
 
 
+@dataclass
+class AblateArgs(SweepArgs):
+    """Run an ablation sweep: a built-in suite (--list) or a sweep file; resumable with --out, on local
+    processes (default) or on Ray; writes results.csv, plots with 95% bands and summary.md."""
+
+    spec: Annotated[str | None, tyro.conf.Positional, tyro.conf.arg(metavar="SUITE|FILE")] = None
+    """A built-in suite (see --list) or a sweep file (.toml or .json)."""
+    list_suites: Annotated[bool, tyro.conf.arg(name="list")] = False
+    """List the built-in suites and exit."""
+    print_toml: Annotated[bool, tyro.conf.arg(name="print")] = False
+    """Print the suite (or file) as a TOML sweep file and exit."""
+
+
 def main(argv: list[str] | None = None) -> int:
-    """``skillworks ablate SUITE|FILE [--seeds N] [--list] [--print]`` plus the sweep options."""
-    parser = build_parser(config_help="a built-in suite (see --list) or a sweep file (.toml/.json)",
-                          config_optional=True)
-    parser.add_argument("--seeds", type=int, help="number of seeds (overrides the suite's or file's)")
-    parser.add_argument("--list", action="store_true", help="list the built-in suites and exit")
-    parser.add_argument("--print", action="store_true", help="print the suite as a TOML sweep file and exit")
-    args = parser.parse_args(argv)
-    if args.list:
-        for name, data in SUITES.items():
-            print(f"{name:20s} {data['description']}\n{'':20s} variants: {', '.join(data['variants'])}; "
-                  f"{_status(name)}")
-        return 0
-    if not args.config:
-        parser.error("give a suite name or a sweep file (see --list)")
-    try:
-        if args.config in SUITES:
-            spec = suite(args.config, args.seeds)
-        else:
-            spec = load_spec(args.config)
-            if args.seeds is not None:
-                spec = SweepSpec.from_dict({**spec.to_dict(), "seeds": args.seeds}, source=args.config)
-        if args.print:
-            print(_toml(spec), end="")
+    """``skillworks ablate SUITE|FILE [--seeds N] [--seed S] [--list] [--print]`` plus the sweep options."""
+    prog = "skillworks ablate"
+
+    def body(argv: list[str]) -> int:
+        args = parse(AblateArgs, argv, prog, doc_summary(AblateArgs.__doc__))
+        if args.list_suites:
+            for name, data in SUITES.items():
+                print(f"{name:20s} {data['description']}\n{'':20s} variants: {', '.join(data['variants'])}; "
+                      f"{_status(name)}")
             return 0
-        return run_spec(spec, args, Path(args.config).stem)
-    except (SweepConfigError, RunFolderError) as e:
-        print(f"skillworks ablate: error: {e}", file=sys.stderr)
-        return 2
+        if args.spec is None:
+            raise UsageError("give a suite name or a sweep file (see --list)")
+        try:
+            spec = suite(args.spec) if args.spec in SUITES else load_spec(args.spec)
+            spec = with_seeds(spec, args.seeds, args.seed)
+            if args.print_toml:
+                print(_toml(spec), end="")
+                return 0
+            return run_spec(spec, args, "ablate")
+        except (SweepConfigError, RunFolderError) as e:
+            raise UsageError(str(e)) from None
+
+    return command_main(prog, body, argv)
 
 
 if __name__ == "__main__":

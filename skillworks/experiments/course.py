@@ -1,7 +1,9 @@
 """Course reproductions: direct policy search and policy gradients on the lecture's tasks.
 
-Run ``python examples/course.py [particle|mountaincar|pendulum|cartpole|qlearning ...]``
-(all by default).  Each function returns its numbers so the tests can call the fast ones.
+Run ``skillworks course [--tasks particle mountaincar pendulum cartpole qlearning]``
+(all by default).  Each function returns its numbers so the tests can call the fast ones;
+the run folder gets ``results.json`` (task by task: a resumed run skips the finished
+ones) and ``summary.md``.
 
 1. particle — ES on the unstructured vs the structured policy, 5 seeds: episodes to a
    return ≥ −57.615 (the structured policy gets there far sooner).
@@ -17,23 +19,29 @@ Run ``python examples/course.py [particle|mountaincar|pendulum|cartpole|qlearnin
 
 from __future__ import annotations
 
+import json
+import os
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+import worlds  # noqa: F401  (registers worlds/…)
+from options.learners import QLearning
+from options.transition import Transition
+from options.values import TD0, Linear
+from skills import optimizers as O
+from skills.gradients import Reinforce
+from skills.policies import (LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy, particle_structured,
+                             particle_unstructured)
+from worlds.particle import SOLVED_RETURN, batch_rollout
 
-import worlds  # noqa: E402,F401  (registers worlds/…)
-from options.transition import Transition  # noqa: E402
-from options.values import TD0, Linear  # noqa: E402
-from skills import optimizers as O  # noqa: E402
-from skills.gradients import Reinforce  # noqa: E402
-from skills.policies import (LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy,  # noqa: E402
-                             particle_structured, particle_unstructured)
-from worlds.particle import SOLVED_RETURN, batch_rollout  # noqa: E402
+from ..commands import Command, doc_summary, experiment_main
+from ..runs import RunFolder, default_run_dir
 
 SEEDS = (1, 2, 3, 4, 5)
 
@@ -94,8 +102,8 @@ def pendulum_reinforce(episodes: int = 1000, seed: int = 0) -> dict[str, float]:
         env = gym.make("worlds/Pendulum-v0")
         learner = Reinforce(env, SoftmaxPolicy(seed=seed), gamma=0.99, lr=lr, optimizer="sgd",
                             baseline=baseline, seed=seed)
-        learner.learn(total_episodes=episodes)
-        tail = learner.episode_returns[-max(1, episodes // 10):]
+        learner.learn(env, total_episodes=episodes)
+        tail = [s["reward_sum"] for s in learner.episode_stats[-max(1, episodes // 10):]]   # undiscounted
         out[name] = float(np.mean(tail))
     return out
 
@@ -120,10 +128,11 @@ def cartpole(episodes: int = 1000, seed: int = 0) -> dict[str, float]:
         lengths.append(n)
     learner = Reinforce(env, MLPPolicy(4, 2, hidden=(32,), seed=seed), gamma=0.99, lr=1e-2,
                         normalize_advantages=True, seed=seed)
-    learner.learn(total_episodes=episodes, callback=lambda L: L.episode_lengths[-1] >= 500, progress_bar=False)
-    reached = len(learner.episode_lengths) if learner.episode_lengths[-1] >= 500 else None
+    learner.learn(env, total_episodes=episodes, callback=lambda stats: stats["steps"] < 500)
+    last = learner.episode_stats[-1]["steps"]
+    reached = learner.num_episodes if last >= 500 else None
     return {"lean_mean_steps": float(np.mean(lengths)), "reinforce_first_500_at": reached,
-            "reinforce_last_length": learner.episode_lengths[-1]}
+            "reinforce_last_length": last}
 
 
 # --------------------------------------------------------------------------- 5. Q-learning swing-up
@@ -136,8 +145,6 @@ def discretise(obs, n_theta: int = 24, n_omega: int = 24, omega_max: float = 8.0
 
 def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20) -> dict:
     """Tabular Q-learning (ε = 0.1, α = 0.2, γ = 0.99); greedy evaluation: final angle error over the last steps."""
-    from options.learners import QLearning
-
     env = gym.make("worlds/Pendulum-v0", max_steps=200)
     q = QLearning(24 * 24, 3, alpha=0.2, epsilon=0.1, seed=seed)
     obs, _ = env.reset(seed=seed)
@@ -153,7 +160,7 @@ def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20) -> di
     obs, _ = env.reset()
     errors, done = [], False
     while not done:
-        obs, _, term, trunc, _ = env.step(q.predict(discretise(obs)))
+        obs, _, term, trunc, _ = env.step(q.predict(discretise(obs))[0])
         errors.append(abs(obs[0] - np.pi))
         done = term or trunc
     first_up = next((i for i, e in enumerate(errors) if e < 0.3), None)
@@ -161,18 +168,83 @@ def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20) -> di
             "held": bool(np.max(errors[-hold:]) < 0.3)}
 
 
-def main(which: list[str]) -> None:
-    tasks = {"particle": particle, "mountaincar": mountaincar, "pendulum": pendulum_reinforce,
-             "cartpole": cartpole, "qlearning": qlearning_swingup}
-    for name in which or list(tasks):
+# --------------------------------------------------------------------------- the run
+TASKS = ("particle", "mountaincar", "pendulum", "cartpole", "qlearning")
+
+
+@dataclass
+class CourseConfig:
+    """Which course reproductions to run, and their seeds."""
+
+    tasks: tuple[Literal["particle", "mountaincar", "pendulum", "cartpole", "qlearning"], ...] = TASKS
+    """Reproductions to run, in this order."""
+    seed: int = 0
+    """Seed of every task (the particle task runs seeds seed+1 … seed+seeds)."""
+    seeds: int = 5
+    """Seeds of the particle task."""
+
+    def __post_init__(self):
+        self.tasks = tuple(self.tasks)
+        for name in self.tasks:
+            if name not in TASKS:
+                raise ValueError(f"unknown task {name!r}; choose from {list(TASKS)}")
+        if not self.tasks or self.seeds < 1:
+            raise ValueError("need at least one task and one seed")
+
+
+def _task(name: str, config: CourseConfig) -> dict[str, Any]:
+    if name == "particle":
+        return particle(seeds=tuple(range(config.seed + 1, config.seed + 1 + config.seeds)))
+    return {"mountaincar": mountaincar, "pendulum": pendulum_reinforce, "cartpole": cartpole,
+            "qlearning": qlearning_swingup}[name](seed=config.seed)
+
+
+def _lines(name: str, seconds: float, result: dict[str, Any]) -> list[str]:
+    lines = [f"{name} ({seconds:.0f} s):"]
+    for k, v in result.items():
+        lines.append(f"  {k}: {v if not isinstance(v, list) else [f'{x:.0f}' for x in v]}"
+                     + (f"  (median {np.median(v):.0f})" if isinstance(v, list) else ""))
+    return lines
+
+
+def run(config: CourseConfig | None = None, run_dir: str | os.PathLike | None = None,
+        progress: bool = True) -> dict[str, Any]:
+    """Run ``config.tasks`` in turn into ``run_dir`` (tasks already in ``results.json`` are kept)."""
+    config = config or CourseConfig()
+    run_dir = Path(run_dir or default_run_dir("course"))
+    folder = RunFolder(run_dir, config, tensorboard=False)
+    t0 = time.perf_counter()
+    path = run_dir / "results.json"
+    results = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    for name in config.tasks:
+        if name in results:
+            continue
         t = time.perf_counter()
-        result = tasks[name]()
-        print(f"{name} ({time.perf_counter() - t:.0f} s):")
-        for k, v in result.items():
-            print(f"  {k}: {v if not isinstance(v, list) else [f'{x:.0f}' for x in v]}"
-                  + (f"  (median {np.median(v):.0f})" if isinstance(v, list) else ""))
-        sys.stdout.flush()
+        results[name] = {"seconds": 0.0, "result": _task(name, config)}
+        results[name]["seconds"] = time.perf_counter() - t
+        tmp = path.with_name(path.name + ".tmp")
+        tmp.write_text(json.dumps(results, indent=2, default=float) + "\n", encoding="utf-8")
+        os.replace(tmp, path)
+        if progress:
+            print("\n".join(_lines(name, results[name]["seconds"], results[name]["result"])), flush=True)
+    lines = ["# Course reproductions", "", "```"]
+    for name in config.tasks:
+        lines += _lines(name, results[name]["seconds"], results[name]["result"])
+    (run_dir / "summary.md").write_text("\n".join(lines + ["```", ""]), encoding="utf-8")
+    folder.close()
+    summary = {"run_dir": str(run_dir), "seconds": time.perf_counter() - t0}
+    return summary | {name: results[name]["result"] for name in config.tasks}
+
+
+@dataclass
+class CourseCommand(Command[CourseConfig]):
+    """``skillworks course``: the config's flags, ``--out``, ``--quiet``."""
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``skillworks course [--tasks ...]``."""
+    return experiment_main("course", CourseCommand, run, argv, doc_summary(__doc__))
 
 
 if __name__ == "__main__":
-    main(sys.argv[1:])
+    sys.exit(main())

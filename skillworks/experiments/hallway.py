@@ -1,6 +1,6 @@
 """The four-room hallway experiments of Sutton, Precup & Singh (1999).
 
-Run ``skillworks hallway`` (or ``python examples/hallway.py``).  Two parts:
+Run ``skillworks hallway`` (``--help`` for the flags).  Two parts:
 
 (a) Planning.  SMDP value iteration (γ = 0.9) with the primitive actions A,
     the eight hallway options H, and both, for goal G1 (a hallway) and G2 (mid
@@ -19,6 +19,7 @@ Run ``skillworks hallway`` (or ``python examples/hallway.py``).  Two parts:
 Everything goes into a run folder: ``config.json``, ``metrics.csv`` (one row
 per episode, appended run by run), ``planning.csv``, ``learning_G1.png``,
 ``learning_G2.png``, ``value_iteration.png`` and ``summary.md``.
+``--world continuous`` runs :mod:`skillworks.experiments.hallway_continuous` instead.
 """
 
 from __future__ import annotations
@@ -30,13 +31,15 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Annotated, Literal
 
 import numpy as np
+import tyro
 from tqdm.auto import tqdm
 
-from examples.runs import CsvLog, RunFolder, run_from_args
-from options.hallway import hallway_options
+from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
+from options.hallway import hallway_options
 from options.learners import SARSA, QLearning
 from options.models import (
     TabularMDP, expected_steps, iterations_to_accuracy, min_expected_steps, option_models, primitive_options,
@@ -44,6 +47,10 @@ from options.models import (
 )
 from worlds.grid import GridWorld
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
+
+from ..commands import Command, doc_summary, experiment_main
+from ..plots import plot_curves, summary_table
+from ..runs import CsvLog, RunFolder, default_run_dir
 
 GOALS = {"G1": G1, "G2": G2}
 OPTION_SETS = ("A", "H", "A+H")
@@ -54,21 +61,36 @@ LEARNERS = ("q-learning", "sarsa", "policy-gradient")
 class HallwayConfig:
     """Settings of the hallway replication (defaults: the paper's, 30 seeds, < 2 min on 2 cores)."""
 
-    goals: tuple[str, ...] = ("G1", "G2")
-    option_sets: tuple[str, ...] = OPTION_SETS
+    goals: tuple[Literal["G1", "G2"], ...] = ("G1", "G2")
+    """Goals: G1 the east hallway, G2 mid lower-right room."""
+    option_sets: Annotated[tuple[Literal["A", "H", "A+H"], ...], tyro.conf.arg(name="options")] = OPTION_SETS
+    """Option sets: A primitive actions, H hallway options, A+H both."""
     seeds: int = 30
+    """Seeds per (goal, option set)."""
     seed: int = 0
+    """First seed."""
     episodes: int = 1000
+    """Episodes per learning run."""
     gamma: float = 0.9
+    """Discount γ."""
     alpha: float = 0.125
+    """Step size α of Q-learning and SARSA."""
     epsilon: float = 0.1
+    """Exploration ε."""
     slip: float = 1 / 3
+    """Probability that another move replaces the intended one."""
     max_steps: int = 100_000
-    learner: str = "q-learning"
+    """Primitive step limit of an episode."""
+    learner: Literal["q-learning", "sarsa", "policy-gradient"] = "q-learning"
+    """High-level learner over the options."""
     pg_alpha: float = 0.1
+    """Step size of the policy-gradient learner."""
     workers: int = 2
+    """Worker processes."""
     planning: bool = True
+    """Part (a), planning by SMDP value iteration."""
     plots: bool = True
+    """Write the PNG figures."""
 
     def __post_init__(self):
         self.goals = tuple(self.goals)
@@ -81,8 +103,17 @@ class HallwayConfig:
                 raise ValueError(f"unknown option set {o!r}; choose from {list(OPTION_SETS)}")
         if self.learner not in LEARNERS:
             raise ValueError(f"unknown learner {self.learner!r}; choose from {list(LEARNERS)}")
-        if self.seeds < 1 or self.episodes < 1 or self.workers < 1:
-            raise ValueError("seeds, episodes and workers must be positive")
+        for name in ("seeds", "episodes", "workers", "max_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.slip <= 1.0:
+            raise ValueError(f"slip is a probability in [0, 1], got {self.slip}")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ValueError(f"epsilon is a probability in [0, 1], got {self.epsilon}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
+        if not (self.alpha > 0 and self.pg_alpha > 0):
+            raise ValueError(f"step sizes must be positive, got alpha={self.alpha}, pg_alpha={self.pg_alpha}")
 
 
 def make_options(option_set: str, n_states: int):
@@ -114,16 +145,20 @@ def planning(config: HallwayConfig) -> list[dict]:
 
 # --------------------------------------------------------------------------- (b) learning
 def learning_run(config: HallwayConfig, goal: str, option_set: str, seed: int) -> np.ndarray:
-    """Steps per episode of one learning run (SMDP Q-learning by default; SARSA or REINFORCE over options)."""
-    env = GridWorld(goal=GOALS[goal], start=START, slip=config.slip)
-    options = make_options(option_set, env.n_cells)
+    """Steps per episode of one learning run (SMDP Q-learning by default; SARSA or REINFORCE over options).
+
+    The learner and the first reset of the world share ``seed``; the episode is cut at ``max_steps``.
+    """
+    world = GridWorld(goal=GOALS[goal], start=START, slip=config.slip)
+    options = make_options(option_set, world.n_cells)
+    env = OptionsEnv(world, options, config.gamma, max_steps=config.max_steps)
     if config.learner == "policy-gradient":
-        learner = OptionPolicyGradient(len(options), n_states=env.n_cells, alpha=config.pg_alpha, seed=seed)
+        learner = OptionPolicyGradient(len(options), n_states=world.n_cells, alpha=config.pg_alpha, seed=seed)
     else:
         table = {"q-learning": QLearning, "sarsa": SARSA}[config.learner]
-        learner = table(env.n_cells, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
-    history = learner.learn(env, options, config.episodes, config.gamma, seed=seed, max_steps=config.max_steps)
-    return np.array([h["steps"] for h in history], dtype=np.int64)
+        learner = table(world.n_cells, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
+    learner.learn(env, total_episodes=config.episodes)
+    return np.array([h["steps"] for h in learner.episode_stats], dtype=np.int64)
 
 
 def episodes_to_near_optimal(seed: int, config: HallwayConfig | None = None, goal: str = "G1",
@@ -132,20 +167,26 @@ def episodes_to_near_optimal(seed: int, config: HallwayConfig | None = None, goa
     """Episodes of SMDP Q-learning until the greedy policy's exact expected steps from the start
     are within ``tolerance`` × the optimal expected steps over primitive policies (None if never)."""
     config = config or HallwayConfig()
-    env = GridWorld(goal=GOALS[goal], start=START, slip=slip)
-    mdp = TabularMDP.from_env(env)
-    options = make_options(option_set, env.n_cells)
-    optimal = min_expected_steps(mdp)[env.start]
+    world = GridWorld(goal=GOALS[goal], start=START, slip=slip)
+    mdp = TabularMDP.from_env(world)
+    options = make_options(option_set, world.n_cells)
+    optimal = min_expected_steps(mdp)[world.start]
     init = np.stack([o.init for o in options], axis=1)
-    learner = QLearning(env.n_cells, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
-    env.reset(seed=seed)
-    for episode in range(1, max_episodes + 1):
-        obs, _ = env.reset()
-        learner.run_episode(env, options, config.gamma, obs, max_steps=config.max_steps)
-        choice = np.array([learner.predict(s, init[s]) if init[s].any() else -1 for s in range(env.n_cells)])
-        if expected_steps(mdp, options, choice, env.start) <= tolerance * optimal:
-            return episode
-    return None
+    learner = QLearning(world.n_cells, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
+
+    reached: list[int] = []
+
+    def keep_going(stats: dict) -> bool:
+        """``False`` (stop) once the greedy policy is within ``tolerance`` of the optimum."""
+        choice = np.array([learner.predict(s, init[s])[0] if init[s].any() else -1 for s in range(world.n_cells)])
+        if expected_steps(mdp, options, choice, world.start) <= tolerance * optimal:
+            reached.append(learner.num_episodes)
+            return False
+        return True
+
+    learner.learn(OptionsEnv(world, options, config.gamma, max_steps=config.max_steps),
+                  total_episodes=max_episodes, callback=keep_going)
+    return reached[0] if reached else None
 
 
 def _job(args):
@@ -156,10 +197,8 @@ def _job(args):
 def run(config: HallwayConfig | None = None, run_dir: str | os.PathLike | None = None,
         progress: bool = True) -> dict:
     """Run (a) and (b); write the run folder; return a summary dictionary."""
-    from examples.plots import plot_curves, summary_table
-
     config = config or HallwayConfig()
-    run_dir = Path(run_dir or Path("runs") / f"hallway-{time.strftime('%Y%m%d-%H%M%S')}")
+    run_dir = Path(run_dir or default_run_dir("hallway"))
     folder = RunFolder(run_dir, config, tensorboard=False)
     t0 = time.perf_counter()
     summary: dict = {"run_dir": str(run_dir)}
@@ -266,41 +305,25 @@ class _Inline:
 
 
 # --------------------------------------------------------------------------- CLI
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="skillworks hallway", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    d = HallwayConfig()
-    p.add_argument("--seeds", type=int, default=d.seeds, help="seeds per (goal, option set)")
-    p.add_argument("--seed", type=int, default=d.seed, help="first seed")
-    p.add_argument("--episodes", type=int, default=d.episodes, help="episodes per run")
-    p.add_argument("--goals", nargs="+", default=list(d.goals), choices=sorted(GOALS))
-    p.add_argument("--options", nargs="+", default=list(d.option_sets), choices=OPTION_SETS, dest="option_sets")
-    p.add_argument("--alpha", type=float, default=d.alpha, help="step size α")
-    p.add_argument("--epsilon", type=float, default=d.epsilon, help="exploration ε")
-    p.add_argument("--learner", default=d.learner, choices=LEARNERS, help="high-level learner over the options")
-    p.add_argument("--slip", type=float, default=d.slip, help="probability that another move replaces the intended one")
-    p.add_argument("--workers", type=int, default=d.workers, help="worker processes")
-    p.add_argument("--no-planning", action="store_false", dest="planning", help="skip part (a)")
-    p.add_argument("--run-dir", default=None, help="run folder (default runs/hallway-<time>); an existing one resumes")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    p.add_argument("--world", choices=WORLDS, default="grid",
-                   help="grid: this replication; continuous: the pymunk four rooms with skills as options "
-                        "(examples/hallway_continuous.py, its own flags)")
-    return p
+@dataclass
+class HallwayCommand(Command[HallwayConfig]):
+    """``skillworks hallway``: the config's flags, ``--out``, ``--quiet`` and ``--world``."""
+
+    world: Literal["grid", "continuous"] = "grid"
+    """grid: this replication; continuous: the pymunk four rooms with skills as options (its own flags)."""
 
 
-WORLDS = ("grid", "continuous")
-
-
-def main(argv: list[str] | None = None) -> dict:
+def main(argv: list[str] | None = None) -> int:
+    """``skillworks hallway [--world grid|continuous] ...``."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     pre = argparse.ArgumentParser(add_help=False)
-    pre.add_argument("--world", choices=WORLDS, default="grid")
-    known, rest = pre.parse_known_args(sys.argv[1:] if argv is None else argv)
+    pre.add_argument("--world", default="grid")
+    known, _ = pre.parse_known_args(argv)
     if known.world == "continuous":
-        from examples.hallway_continuous import main as continuous_main
-        return continuous_main(rest)
-    return run_from_args(HallwayConfig, run, build_parser().parse_args(argv))
+        from .hallway_continuous import main as continuous_main
+        return continuous_main(argv)
+    return experiment_main("hallway", HallwayCommand, run, argv, doc_summary(__doc__))
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,21 +1,24 @@
 """Option-critic transfer curve on the four rooms (Bacon, Harb & Precup 2017, spec §7).
 
-Run ``python examples/option_critic.py`` (``--help`` for the settings).  Per seed:
-uniform non-goal starts, goal G1 (the east doorway) for ``episodes`` episodes, then
-the goal moves to a random cell of the lower-right room for as many more; γ = 0.99;
-moves: intended with probability 2/3, else one of the other three with 1/9 each
-(the slip replaces the move, never an extra step).  Learners:
+Run ``python -m skillworks.experiments.option_critic`` (``--help`` for the settings).
+Per seed: uniform non-goal starts, goal G1 (the east doorway) for ``episodes``
+episodes, then the goal moves to a random cell of the lower-right room
+(:func:`transfer_goal`) for as many more; γ = 0.99; moves: intended with
+probability 2/3, else one of the other three with 1/9 each (the slip replaces the
+move, never an extra step).  Learners:
 
 * ``OC 4`` / ``OC 8`` — tabular option-critic (:class:`options.critic.TabularOptionCritic`,
-  defaults: the paper's learning rates 0.5 / 0.25 / 0.25, ε = 0.01, Q_Ω baseline, temperature 0.1);
+  defaults: the paper's learning rates 0.5 / 0.25 / 0.25, ε = 0.01, Q_Ω baseline, temperature 0.1),
+  run by :func:`four_rooms_transfer`;
 * ``AC-PG`` — the primitive actor-critic: the same learner with one option (its
   termination then has no effect: ``U(s′) = Q_Ω(s′)``, so the critic is TD on
   ``V = Q_Ω`` and ``Q_U``, and the actor is ``θ += α (e_a − π)(Q_U(s, a) − V(s))``);
 * ``SARSA(0)`` — :class:`options.learners.SARSA` over the four primitive actions
-  (α = 0.5, ε = 0.01).
+  (α = 0.5, ε = 0.01): ``Q(s, a) += α (r + γ Q(s′, a′) − Q(s, a))``.
 
-The optimal floor (value iteration: mean over starts of the optimal expected
-steps to the goal in force) is drawn as its own curve.  The run folder holds
+The optimal floor (value iteration: ``T(s) = 1 + min_a Σ_s′ P(s′|s, a) T(s′)``,
+mean over starts of the optimal expected steps to the goal in force,
+:func:`options.critic.mean_floor`) is drawn as its own curve.  The run folder holds
 ``config.json``, ``metrics.csv`` (one row per episode, written seed by seed, so
 an interrupted run resumes), ``transfer.png`` and ``summary.md``.
 """
@@ -31,16 +34,67 @@ from pathlib import Path
 import numpy as np
 from tqdm.auto import tqdm
 
-from examples.runs import run_from_args
-from options.critic import OptionCriticConfig, TabularOptionCritic, mean_floor, transfer_goal
+from options.critic import OptionCriticConfig, TabularOptionCritic, mean_floor
+from options.env import OptionsEnv
 from options.learners import SARSA
-from options.option import TabularOption
+from options.option import Option
+from skillworks.runs import run_from_args
 from worlds.grid import GridWorld
-from worlds.layouts import G1
+from worlds.layout import Layout
+from worlds.layouts import FOUR_ROOMS, G1, G2
+
+__all__ = ["transfer_goals", "transfer_goal", "TransferRun", "four_rooms_transfer", "VARIANTS",
+           "TransferConfig", "run_seed", "smooth", "run", "build_parser", "main"]
 
 VARIANTS = ("OC 4", "OC 8", "AC-PG", "SARSA(0)")
 
 
+# ======================================================================== the four-rooms transfer set-up
+def transfer_goals(layout: Layout | None = None) -> list[tuple[int, int]]:
+    """Cells of the lower-right room (the room of ``G2``; hallways excluded), row-major: where the goal moves."""
+    layout = FOUR_ROOMS if layout is None else layout
+    return sorted(layout.rooms[layout.room_of(G2)])
+
+
+def transfer_goal(seed: int) -> tuple[int, int]:
+    """The new goal of a seed: a cell of :func:`transfer_goals` drawn by ``default_rng([seed, 1])``."""
+    goals = transfer_goals()
+    return goals[int(np.random.default_rng([int(seed), 1]).integers(len(goals)))]
+
+
+@dataclass(frozen=True)
+class TransferRun:
+    """One seed of the transfer experiment: per-episode ``steps`` and ``switches``, the new ``goal``,
+    both floors and the learner's wall-clock ``seconds``."""
+
+    steps: np.ndarray
+    switches: np.ndarray
+    goal: tuple[int, int]
+    floor_before: float
+    floor_after: float
+    seconds: float
+
+
+def four_rooms_transfer(config: OptionCriticConfig, n_before: int = 1000, n_after: int = 1000,
+                        progress_bar: bool = False) -> TransferRun:
+    """Bacon et al.'s set-up: four rooms, uniform non-goal starts, goal ``G1`` (east doorway) for
+    ``n_before`` episodes, then the cell :func:`transfer_goal` of the config's seed for ``n_after``.
+
+    Floors: :func:`options.critic.mean_floor` of both goals for the dynamics of :class:`worlds.grid.GridWorld`.
+    """
+    goal = transfer_goal(0 if config.seed is None else config.seed)
+    env_a, env_b = GridWorld(start=None, goal=G1), GridWorld(start=None, goal=goal)
+    oc = TabularOptionCritic(env_a, config)
+    t0 = time.perf_counter()
+    oc.learn(env_a, total_episodes=n_before, progress_bar=progress_bar)
+    oc.learn(env_b, total_episodes=n_after, progress_bar=progress_bar)
+    seconds = time.perf_counter() - t0
+    return TransferRun(np.array([h["steps"] for h in oc.episode_stats]),
+                       np.array([h["switches"] for h in oc.episode_stats]),
+                       goal, mean_floor(env_a), mean_floor(env_b), seconds)
+
+
+# ======================================================================== the experiment: four learners, a run folder
 @dataclass
 class TransferConfig:
     """Settings of the transfer experiment."""
@@ -57,21 +111,24 @@ class TransferConfig:
 
 
 def run_seed(config: TransferConfig, variant: str, seed: int) -> list[int]:
-    """Steps per episode of one learner over both phases."""
-    env_a, env_b = GridWorld(start=None, goal=G1), GridWorld(start=None, goal=transfer_goal(seed))
-    if variant == "SARSA(0)":
-        actions = [TabularOption.primitive(a, env_a.n_cells) for a in range(4)]
-        sarsa = SARSA(env_a.n_cells, 4, alpha=config.sarsa_alpha, epsilon=config.sarsa_epsilon, seed=seed)
-        hist = sarsa.learn(env_a, actions, config.episodes, config.gamma, seed=seed, max_steps=config.max_steps)
-        hist += sarsa.learn(env_b, actions, config.episodes, config.gamma, seed=seed + 1, max_steps=config.max_steps)
-    else:
+    """Steps per episode of one learner over both phases.
+
+    SARSA learns on the worlds wrapped with one-step primitive options; the
+    protocol seeds only a learner's first reset (``seed``), so the second world
+    is seeded here with ``seed + 1``.
+    """
+    if variant != "SARSA(0)":
         n_options = {"OC 4": 4, "OC 8": 8, "AC-PG": 1}[variant]
-        oc = TabularOptionCritic(env_a, OptionCriticConfig(n_options=n_options, gamma=config.gamma,
-                                                           max_steps=config.max_steps, seed=seed))
-        hist = oc.learn(config.episodes)
-        oc.set_env(env_b)
-        hist += oc.learn(config.episodes)
-    return [int(h["steps"]) for h in hist]
+        oc_config = OptionCriticConfig(n_options=n_options, gamma=config.gamma, max_steps=config.max_steps, seed=seed)
+        return [int(s) for s in four_rooms_transfer(oc_config, config.episodes, config.episodes).steps]
+    actions = [Option.primitive(a) for a in range(4)]
+    worlds = [OptionsEnv(GridWorld(start=None, goal=g), actions, config.gamma, max_steps=config.max_steps)
+              for g in (G1, transfer_goal(seed))]
+    worlds[1].reset(seed=seed + 1)
+    sarsa = SARSA(worlds[0].env.n_cells, 4, alpha=config.sarsa_alpha, epsilon=config.sarsa_epsilon, seed=seed)
+    for world in worlds:
+        sarsa.learn(world, total_episodes=config.episodes)
+    return [int(h["steps"]) for h in sarsa.episode_stats]
 
 
 def smooth(curves: np.ndarray, width: int) -> np.ndarray:
@@ -85,8 +142,8 @@ def smooth(curves: np.ndarray, width: int) -> np.ndarray:
 def run(config: TransferConfig | None = None, run_dir: str | os.PathLike | None = None,
         progress: bool = True) -> dict:
     """Run every (variant, seed) not yet in the run folder; plot; return a summary dictionary."""
-    from examples.plots import plot_curves, summary_table
-    from examples.runs import RunFolder
+    from skillworks.plots import plot_curves, summary_table
+    from skillworks.runs import RunFolder
 
     config = config or TransferConfig()
     unknown = sorted(set(config.variants) - set(VARIANTS))
@@ -133,6 +190,7 @@ def run(config: TransferConfig | None = None, run_dir: str | os.PathLike | None 
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The command line of :func:`main` (the fields of :class:`TransferConfig` that matter)."""
     p = argparse.ArgumentParser(prog="option_critic", description=__doc__.split("\n\n")[0],
                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     d = TransferConfig()
@@ -147,6 +205,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> dict:
+    """Parse ``argv``, :func:`run`, print the summary; returns the summary dictionary."""
     return run_from_args(TransferConfig, run, build_parser().parse_args(argv))
 
 

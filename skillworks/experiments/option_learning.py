@@ -1,7 +1,7 @@
 """Learning about options without executing them, and options found by discovery.
 
-Run ``python examples/option_learning.py`` (or ``python -m examples.option_learning``).
-Two parts, each its own run folder under ``--run-dir``:
+Run ``skillworks option-learning`` (``--help`` for the flags).
+Parts (a) and (b) each get their own run folder under ``--out``:
 
 (a) ``intra/`` — intra-option Q-learning (Sutton, Precup & Singh 1999) on the
     four rooms, goal G1, γ = 0.9, 2/3 + 3×1/9 moves.  The behaviour is uniformly
@@ -35,16 +35,17 @@ Two parts, each its own run folder under ``--run-dir``:
 
 from __future__ import annotations
 
-import argparse
 import os
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from examples.runs import run_from_args
+from options.env import OptionsEnv
 from options.graph import discover_options
 from options.hallway import hallway_options
 from options.interruption import interruption_values
@@ -54,6 +55,10 @@ from options.models import TabularMDP, iterations_to_accuracy, option_models, pr
 from worlds.grid import GridWorld, slip_model
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
+from ..commands import Command, doc_summary, experiment_main
+from ..plots import plot_curves, summary_table
+from ..runs import RunFolder, default_run_dir
+
 GOALS = {"G1": G1, "G2": G2}
 
 
@@ -62,26 +67,47 @@ class OptionLearningConfig:
     """Settings of both parts (defaults take about a minute on 2 cores)."""
 
     seeds: int = 5
+    """Seeds per variant."""
     seed: int = 0
+    """First seed."""
     gamma: float = 0.9
+    """Discount γ."""
     slip: float = 1 / 3
-    intra_goal: str = "G1"
+    """Probability that another move replaces the intended one."""
+    intra_goal: Literal["G1", "G2"] = "G1"
+    """Goal of part (a)."""
     intra_steps: int = 100_000
+    """Random primitive steps of part (a)."""
     eval_every: int = 2_000
+    """Steps between error evaluations in part (a)."""
     intra_alpha: float = 1.0
+    """Step-size scale of intra-option Q-learning: α_n = intra_alpha · n^(−intra_power)."""
     intra_power: float = 0.8
-    discovery_goal: str = "G2"
+    """Step-size decay power of intra-option Q-learning."""
+    discovery_goal: Literal["G1", "G2"] = "G2"
+    """Goal of part (b)."""
     episodes: int = 200
+    """SMDP Q-learning episodes of part (b)."""
     alpha: float = 0.125
+    """Step size α of SMDP Q-learning."""
     epsilon: float = 0.1
+    """Exploration ε of SMDP Q-learning."""
     max_steps: int = 20_000
+    """Primitive step limit of an episode."""
 
     def __post_init__(self):
         for g in (self.intra_goal, self.discovery_goal):
             if g not in GOALS:
                 raise ValueError(f"unknown goal {g!r}; choose from {sorted(GOALS)}")
-        if min(self.seeds, self.intra_steps, self.eval_every, self.episodes) < 1:
-            raise ValueError("seeds, intra_steps, eval_every and episodes must be positive")
+        for name in ("seeds", "intra_steps", "eval_every", "episodes", "max_steps"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if not 0.0 <= self.slip <= 1.0:
+            raise ValueError(f"slip is a probability in [0, 1], got {self.slip}")
+        if not 0.0 <= self.epsilon <= 1.0:
+            raise ValueError(f"epsilon is a probability in [0, 1], got {self.epsilon}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
 
 
 def exact_option_values(goal: str = "G1", slip: float = 1 / 3, gamma: float = 0.9):
@@ -116,7 +142,7 @@ def intra_option_value_error(steps: int = 200_000, seed: int = 0, goal: str = "G
         raise ValueError(f"metric must be 'rms' or 'max', got {metric!r}")
     env, mdp, options, q_star = exact_option_values(goal, slip, gamma)
     learner = IntraOptionQLearning(options, 4, alpha=alpha, power=power, seed=seed)
-    learner.learn(env, steps, gamma=gamma, seed=seed)
+    learner.learn_from_behaviour(env, steps, gamma=gamma, seed=seed)
     rms, worst = value_errors(learner.q, q_star, mdp.terminal)
     return rms if metric == "rms" else worst
 
@@ -132,8 +158,8 @@ def intra_run(config: OptionLearningConfig, seed: int) -> list[dict]:
         rms, worst = value_errors(learner.q, q_star, mdp.terminal)
         rows.append({"seed": seed, "step": step, "rms_error": rms, "max_error": worst})
 
-    learner.learn(env, config.intra_steps, gamma=config.gamma, seed=seed, callback=record,
-                  callback_every=config.eval_every)
+    learner.learn_from_behaviour(env, config.intra_steps, gamma=config.gamma, seed=seed, callback=record,
+                                 callback_every=config.eval_every)
     return rows
 
 
@@ -170,12 +196,13 @@ def planning(config: OptionLearningConfig) -> list[dict]:
 
 def discovery_run(config: OptionLearningConfig, variant: str, seed: int) -> list[dict]:
     """Steps per episode of SMDP Q-learning with option set ``variant`` (one seed)."""
-    env = GridWorld(FOUR_ROOMS, start=START, goal=GOALS[config.discovery_goal], slip=config.slip)
-    sets, _ = option_sets(env)
+    world = GridWorld(FOUR_ROOMS, start=START, goal=GOALS[config.discovery_goal], slip=config.slip)
+    sets, _ = option_sets(world)
     options = sets[variant]
-    learner = QLearning(env.n_cells, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
-    history = learner.learn(env, options, config.episodes, config.gamma, seed=seed, max_steps=config.max_steps)
-    return [{"variant": variant, "seed": seed, "episode": e, "steps": int(h["steps"])} for e, h in enumerate(history)]
+    learner = QLearning(world.n_cells, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
+    learner.learn(OptionsEnv(world, options, config.gamma, max_steps=config.max_steps), total_episodes=config.episodes)
+    return [{"variant": variant, "seed": seed, "episode": e, "steps": int(h["steps"])}
+            for e, h in enumerate(learner.episode_stats)]
 
 
 # --------------------------------------------------------------------------- (c) interruption
@@ -199,11 +226,8 @@ def interruption(config: OptionLearningConfig) -> list[dict]:
 def run(config: OptionLearningConfig | None = None, run_dir: str | os.PathLike | None = None,
         progress: bool = True) -> dict:
     """Run (a) and (b) into ``run_dir`` (resuming what is already there); return a summary."""
-    from examples.plots import plot_curves, summary_table
-    from examples.runs import RunFolder
-
     config = config or OptionLearningConfig()
-    run_dir = Path(run_dir or Path("runs") / f"option-learning-{time.strftime('%Y%m%d-%H%M%S')}")
+    run_dir = Path(run_dir or default_run_dir("option-learning"))
     t0 = time.perf_counter()
     seeds = [config.seed + i for i in range(config.seeds)]
     summary: dict = {"run_dir": str(run_dir)}
@@ -280,24 +304,15 @@ def _summary_text(summary: dict, table: str) -> str:
     return "\n".join(lines)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="option_learning", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    d = OptionLearningConfig()
-    p.add_argument("--seeds", type=int, default=d.seeds, help="seeds per variant")
-    p.add_argument("--seed", type=int, default=d.seed, help="first seed")
-    p.add_argument("--slip", type=float, default=d.slip, help="probability that another move replaces the intended one")
-    p.add_argument("--intra-steps", type=int, default=d.intra_steps, help="random steps of part (a)")
-    p.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between error evaluations")
-    p.add_argument("--episodes", type=int, default=d.episodes, help="Q-learning episodes of part (b)")
-    p.add_argument("--run-dir", default=None, help="run folder (default runs/option-learning-<time>); resumes")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
+@dataclass
+class OptionLearningCommand(Command[OptionLearningConfig]):
+    """``skillworks option-learning``: the config's flags, ``--out``, ``--quiet``."""
 
 
-def main(argv: list[str] | None = None) -> dict:
-    return run_from_args(OptionLearningConfig, run, build_parser().parse_args(argv))
+def main(argv: list[str] | None = None) -> int:
+    """``skillworks option-learning ...``."""
+    return experiment_main("option-learning", OptionLearningCommand, run, argv, doc_summary(__doc__))
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

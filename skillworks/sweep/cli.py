@@ -25,7 +25,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from ..commands import UsageError, command_main, parse
+from ..commands import UsageError, command_main, doc_summary, parse
 from ..runs import RunFolderError, default_run_dir
 from .runner import Interrupted, Sweep
 from .spec import SweepConfigError, SweepSpec, load_spec
@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     prog = "python -m skillworks.sweep"
 
     def body(argv: list[str]) -> int:
-        args = parse(SweepArgs, argv, prog, __doc__)
+        args = parse(SweepArgs, argv, prog, doc_summary(SweepArgs.__doc__))
         if args.spec is None:
             raise UsageError("give a sweep file (.toml or .json)")
         try:
