@@ -2,7 +2,11 @@
 
 :class:`GridWorld` is a gymnasium environment; :class:`BatchedGridWorld` steps
 thousands of copies per call with numpy; :func:`draw_grid` draws a layout with
-an optional value function and policy (numpy only).
+an optional value function and policy (numpy only).  This module holds
+:class:`GridWorld` and the drawing; :class:`BatchedGridWorld`
+(:mod:`worlds.batched_grid`) and the exact model shared by both
+(:mod:`worlds.grid_model`: ``resolve_cell``, ``successor_table``, ``slip_model``)
+are re-exported here.
 
 ## Description
 
@@ -106,18 +110,32 @@ observations and rewards are Python ints and floats.  ``step`` returns an empty
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 
 import gymnasium as gym
-import networkx as nx
 import numpy as np
-from gymnasium import spaces
 
-from .layout import MOVES, Cell, Layout, LayoutError
+from .batched_grid import BatchedGridWorld
+from .grid_model import CellSpec, init_model, resolve_cell, slip_model, slip_thresholds, successor_table
+from .layout import MOVES, Cell, Layout
 from .layouts import FOUR_ROOMS, G1, START
 
-CellSpec = Cell | str | int
+__all__ = [
+    "GridWorld",
+    "BatchedGridWorld",
+    "draw_grid",
+    "CellSpec",
+    "resolve_cell",
+    "successor_table",
+    "slip_model",
+    "WALL_RGB",
+    "FLOOR_RGB",
+    "HALLWAY_RGB",
+    "GOAL_RGB",
+    "AGENT_RGB",
+    "ARROW_RGB",
+    "LINE_RGB",
+]
 
 _BLOCK = 4096
 
@@ -133,71 +151,6 @@ LINE_RGB = (200, 200, 195)
 _VIRIDIS = np.array(
     [(68, 1, 84), (59, 82, 139), (33, 145, 140), (94, 201, 98), (253, 231, 37)], dtype=np.float64
 )
-
-
-# --------------------------------------------------------------------------- helpers
-def resolve_cell(layout: Layout, spec: CellSpec, what: str) -> Cell:
-    """The free cell named by ``spec`` (``(row, col)``, letter or index); :class:`LayoutError` if none."""
-    if isinstance(spec, np.integer):
-        spec = int(spec)
-    try:
-        return layout.cell(spec)
-    except LayoutError as err:
-        message = err.args[0] if err.line is None else err.args[0].split(": ", 1)[1]
-        raise LayoutError(f"{what}: {message}", err.line, err.column) from None
-    except (TypeError, IndexError, ValueError):
-        raise LayoutError(f"{what}: {spec!r} is not a (row, col) cell, a layout letter or a cell index") from None
-
-
-def _check_probability(slip: float) -> float:
-    slip = float(slip)
-    if not (0.0 <= slip < 1.0):
-        raise ValueError(f"slip must be in [0, 1), got {slip!r}")
-    return slip
-
-
-def _check_finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def _check_horizon(max_episode_steps: int | None) -> int | None:
-    if max_episode_steps is None:
-        return None
-    if isinstance(max_episode_steps, bool) or int(max_episode_steps) != max_episode_steps or max_episode_steps < 1:
-        raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-    return int(max_episode_steps)
-
-
-def successor_table(layout: Layout) -> np.ndarray:
-    """``next_state[s, a]``: index of the cell reached by move ``a`` from cell ``s`` (wall = stay)."""
-    index = layout.index
-    out = np.empty((layout.n_cells, len(MOVES)), dtype=np.int64)
-    for s, (r, c) in enumerate(layout.cells):
-        for a, (dr, dc) in enumerate(MOVES):
-            out[s, a] = index.get((r + dr, c + dc), s)
-    return out
-
-
-def slip_model(next_state: np.ndarray, terminal: np.ndarray, slip: float) -> np.ndarray:
-    """``P[s, a, s'] = (1 − slip)·δ(next_state[s,a]) + Σ_{b≠a} (slip/3)·δ(next_state[s,b])``, terminal absorbing."""
-    n, n_actions = next_state.shape
-    P = np.zeros((n, n_actions, n))
-    rows = np.arange(n)
-    for a in range(n_actions):
-        for b in range(n_actions):
-            P[rows, a, next_state[:, b]] += (1.0 - slip) if a == b else slip / (n_actions - 1)
-    goals = np.flatnonzero(terminal)
-    P[goals] = 0.0
-    P[goals, :, goals] = 1.0
-    return P
-
-
-def _slip_thresholds(slip: float) -> tuple[float, float, float]:
-    """Uniform ``u`` maps to slip offset ``(u ≥ t1) + (u ≥ t2) + (u ≥ t3)``: 0 w.p. 1 − slip, 1..3 w.p. slip/3."""
-    return 1.0 - slip, 1.0 - slip * 2.0 / 3.0, 1.0 - slip / 3.0
 
 
 # --------------------------------------------------------------------------- drawing
@@ -324,7 +277,7 @@ class GridWorld(gym.Env):
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if isinstance(cell_px, bool) or int(cell_px) != cell_px or cell_px < 4:
             raise ValueError(f"cell_px must be an integer of at least 4, got {cell_px!r}")
-        _init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
+        init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
         self.render_mode = render_mode
         self.cell_px = int(cell_px)
         n = self.n_cells
@@ -336,7 +289,7 @@ class GridWorld(gym.Env):
         self._table = [{a: [row[(a + k) % 4] for k in range(4)] for a in range(4)} for row in nxt]
         self._cells = list(layout.cells)
         self._starts = [s for s in range(n) if s != self.goal]
-        self._thresholds = _slip_thresholds(self.slip)
+        self._thresholds = slip_thresholds(self.slip)
         self._slips = iter(())
         self._limit = self.max_episode_steps if self.max_episode_steps is not None else -1
         self._s = None  # indexing the table with None fails: step() before reset() raises
@@ -424,191 +377,3 @@ class GridWorld(gym.Env):
 
     def close(self) -> None:
         self._canvas = None
-
-
-def _resolve_start_goal(layout: Layout, start, goal) -> tuple[Cell, Cell | None]:
-    goal_cell = resolve_cell(layout, goal, "goal")
-    if start is None:
-        connected = nx.node_connected_component(layout.graph, goal_cell)
-        for cell in layout.cells:
-            if cell not in connected:
-                layout.check_reachable(cell, goal_cell)
-        return goal_cell, None
-    start_cell = resolve_cell(layout, start, "start")
-    if start_cell == goal_cell:
-        line, col = layout.where(start_cell)
-        raise LayoutError(f"start {start_cell} is the goal cell", line, col)
-    layout.check_reachable(start_cell, goal_cell)
-    return goal_cell, start_cell
-
-
-def _init_model(env, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps) -> np.ndarray:
-    """Validate the arguments shared by both envs and set their attributes and exact model on ``env``.
-
-    Returns ``r(s')``, the reward of a step that lands in ``s'``.
-    """
-    if not isinstance(layout, Layout):
-        raise TypeError(f"layout must be a worlds.Layout, got {type(layout).__name__}")
-    env.layout = layout
-    env.slip = _check_probability(slip)
-    env.goal_reward = _check_finite("goal_reward", goal_reward)
-    env.step_reward = _check_finite("step_reward", step_reward)
-    env.max_episode_steps = _check_horizon(max_episode_steps)
-    env.goal_cell, env.start_cell = _resolve_start_goal(layout, start, goal)
-    n = env.n_cells = layout.n_cells
-    env.goal = layout.index[env.goal_cell]
-    env.start = None if env.start_cell is None else layout.index[env.start_cell]
-    env.observation_space = spaces.Discrete(n)
-    env.action_space = spaces.Discrete(len(MOVES))
-    env.terminal = np.zeros(n, dtype=bool)
-    env.terminal[env.goal] = True
-    env.next_state = successor_table(layout)
-    env.P = slip_model(env.next_state, env.terminal, env.slip)
-    reward_to = np.full(n, env.step_reward)
-    reward_to[env.goal] = env.goal_reward
-    env.R = env.P @ reward_to
-    env.R[env.terminal] = 0.0
-    return reward_to
-
-
-# --------------------------------------------------------------------------- batched env
-class BatchedGridWorld:
-    """``n_envs`` independent copies of :class:`GridWorld` stepped together with numpy.
-
-    Same arguments, dynamics and model arrays (``next_state``, ``P``, ``R``,
-    ``terminal``) as :class:`GridWorld` (plus ``n_envs``), without rendering.
-    ``reset(seed)`` returns ``obs`` (int64 ``[n_envs]``); ``step(actions)``
-    returns ``(obs, reward, terminated, truncated)`` (int64, float64, bool, bool).
-
-    Automatic reset: a copy that terminates or is truncated in a step is reset
-    in the same step.  Its entry of the returned ``obs`` is then the *first
-    observation of its next episode*; the observation it reached (the goal, or
-    the cell where it was truncated) is in :attr:`final_obs`, which holds the
-    pre-reset observation of every copy for the last step (equal to ``obs``
-    where neither flag is set).  Returned arrays are new every step.
-
-    Slip outcomes: one random byte ``b`` per copy places ``u = (b + v) / 256``
-    in one of 256 buckets; only the few copies whose bucket straddles a slip
-    threshold draw ``v`` (a float64 uniform) to settle the outcome, so the
-    probabilities are those of :class:`GridWorld` to float64 resolution.
-    """
-
-    def __init__(
-        self,
-        n_envs: int,
-        layout: Layout = FOUR_ROOMS,
-        start: CellSpec | None = START,
-        goal: CellSpec = G1,
-        slip: float = 1 / 3,
-        goal_reward: float = 1.0,
-        step_reward: float = 0.0,
-        max_episode_steps: int | None = None,
-    ):
-        if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
-        self.n_envs = int(n_envs)
-        reward_to = _init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
-        n = self.n_cells
-
-        # _table[16 s + 4 a + k]: successor of s when slip offset k turns action a into (a + k) % 4.
-        a = np.arange(4)
-        turned = (a[:, None] + a[None, :]) % 4  # [a, k]
-        self._table = self.next_state[:, turned].reshape(-1).astype(np.int32)
-        self._reward_to = reward_to
-        self._starts = np.array([s for s in range(n) if s != self.goal], dtype=np.int32)
-        self._thresholds = _slip_thresholds(self.slip)
-        # Byte b counts threshold t surely once b >= ceil(256 t); bucket floor(256 t) straddles t.
-        self._scaled = np.array([256.0 * t for t in self._thresholds])
-        self._sure = [np.uint8(math.ceil(x)) for x in self._scaled if math.ceil(x) < 256]
-        self._straddled = [np.uint8(math.floor(x)) for x in self._scaled if x != math.floor(x)]
-        self.np_random: np.random.Generator | None = None
-        self._s: np.ndarray | None = None
-        self._t = np.zeros(self.n_envs, dtype=np.int64)
-        # Preallocated work buffers (never returned).
-        m = self.n_envs
-        self._idx = np.empty(m, dtype=np.int32)
-        self._a4 = np.empty(m, dtype=np.uint8)
-        self._off = np.empty(m, dtype=np.uint8)
-        self._hit = np.empty(m, dtype=bool)
-        self._spare = np.empty(m, dtype=np.int32)
-        self._done_ids = np.empty(0, dtype=np.int64)
-        self._done_obs = np.empty(0, dtype=np.int32)
-
-    @property
-    def final_obs(self) -> np.ndarray:
-        """int64 ``[n_envs]``: the observation each copy reached in the last step, before any automatic reset."""
-        if self._s is None:
-            raise RuntimeError("call reset() before reading final_obs")
-        out = self._s.astype(np.int64)
-        out[self._done_ids] = self._done_obs
-        return out
-
-    def _start_states(self, count: int) -> np.ndarray | int:
-        """Start cells for ``count`` copies (a scalar when the start is fixed)."""
-        if self.start is not None:
-            return self.start
-        return self._starts[self.np_random.integers(len(self._starts), size=count)]
-
-    def reset(self, seed: int | None = None) -> np.ndarray:
-        """Reset every copy; a ``seed`` re-seeds the generator (else the stream continues)."""
-        if seed is not None or self.np_random is None:
-            self.np_random = np.random.default_rng(seed)
-        self._s = np.empty(self.n_envs, dtype=np.int32)
-        self._s[:] = self._start_states(self.n_envs)
-        self._spare = np.empty_like(self._s)
-        self._t[:] = 0
-        self._done_ids = np.empty(0, dtype=np.int64)
-        self._done_obs = np.empty(0, dtype=np.int32)
-        return self._s.astype(np.int64)
-
-    def _slip_offsets(self) -> np.ndarray:
-        """uint8 ``[n_envs]`` slip offsets (a work buffer): 0 w.p. 1 − slip, 1, 2, 3 w.p. slip/3 each."""
-        n = self.n_envs
-        b = self.np_random.bit_generator.random_raw((n + 7) // 8).view(np.uint8)[:n]
-        off, hit = self._off, self._hit
-        off.fill(0)
-        for c in self._sure:
-            np.greater_equal(b, c, out=hit)
-            off += hit.view(np.uint8)
-        if self._straddled:
-            np.equal(b, self._straddled[0], out=hit)
-            for q in self._straddled[1:]:
-                hit |= b == q
-            ids = np.flatnonzero(hit)
-            if ids.size:
-                u = b[ids] + self.np_random.random(ids.size)  # 256 × a uniform inside bucket b
-                off[ids] = np.searchsorted(self._scaled, u, side="right")
-        return off
-
-    def step(self, actions) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """Step every copy; see the class docstring for the automatic reset."""
-        if self._s is None:
-            raise RuntimeError("call reset() before step()")
-        a = np.asarray(actions)
-        if a.shape != (self.n_envs,) or a.dtype.kind not in "iu":
-            raise ValueError(f"actions must be an integer array of shape ({self.n_envs},), got {a.dtype} {a.shape}")
-        if a.max() > 3 or (a.dtype.kind == "i" and a.min() < 0):
-            raise ValueError(f"actions must be in 0..{len(MOVES) - 1}, got min {a.min()} max {a.max()}")
-        move = np.left_shift(a, 2, out=self._a4, casting="unsafe")  # uint8: 4 a + k
-        move |= self._slip_offsets()
-        idx = np.left_shift(self._s, 4, out=self._idx)
-        idx |= move
-        nxt = np.take(self._table, idx, out=self._spare, mode="clip")  # idx is in range by construction
-        self._spare = self._s
-        terminated = nxt == self.goal
-        reward = terminated * self.goal_reward if self.step_reward == 0.0 else self._reward_to.take(nxt)
-        if self.max_episode_steps is None:
-            truncated = np.zeros(self.n_envs, dtype=bool)
-            done = terminated
-        else:
-            self._t += 1
-            truncated = self._t >= self.max_episode_steps
-            done = terminated | truncated
-        ids = np.flatnonzero(done)
-        self._done_ids = ids
-        self._done_obs = nxt[ids]
-        if ids.size:
-            nxt[ids] = self._start_states(ids.size)
-            self._t[ids] = 0
-        self._s = nxt
-        return nxt.astype(np.int64), reward, terminated, truncated
