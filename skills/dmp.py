@@ -32,13 +32,11 @@ Equations (each dimension ``d`` separately; all dimensions share α, β, τ and 
   ``|∂k/∂g| ≤ 1/φ``.  The demonstration itself always has ``k = 1``.
 * ``C`` is an optional coupling term (e.g. :class:`ObstacleAvoidance`).
 
-Integration is exact for the linear system: over a step of length ``h`` the input
-``u = α·β·g + s·f(s)`` is taken linear between samples (first-order hold) and
-``x = (y, z)`` is advanced with ``exp([[A h, B h, 0], [0, 0, 1], [0, 0, 0]])``; a
-coupling term is held constant over the step.  Without coupling, the rollout is
-affine in the weights, ``Y = Y0(y0, ż0, g) + Φ·w``; the maps are computed once per
-(τ, dt, horizon), which makes a population rollout one matrix product
-(:meth:`DMP.rollout_batch`).
+Integration is exact for the linear system: the input is taken linear between samples
+(first-order hold) and a coupling term constant over a step (:mod:`skills.dmp_system`).
+Without coupling, the rollout is affine in the weights, ``Y = Y0(y0, z0, g) + Φ·w``; the
+maps are computed once per (τ, dt, horizon), which makes a population rollout one matrix
+product (:meth:`DMP.rollout_batch`).
 
 As a :class:`~skills.base.Skill`, a DMP tracks its own desired trajectory (:meth:`DMP.act`)
 with a PD law on a force-driven agent, or a P law with velocity feed-forward on a
@@ -49,128 +47,29 @@ velocity-driven one (e.g. ``worlds/FourRooms-v0`` with ``action_type="velocity"`
 
 where ``p``, ``v`` come from the observation, and the DMP advances one control step
 (``dt``) per call.  With ``action_limit`` each component of ``u`` is clipped to
-``±action_limit`` (the one documented clip; off by default).  The parameters are the
+``±action_limit`` (the one documented clip; off by default); :meth:`DMP.rollout_closed_loop`
+runs the same law on a population (:mod:`skills.tracking`).  The parameters are the
 weights, flat, dimension-major.
+
+This module holds :class:`DMP` (imitation's checks and fit: :mod:`skills.dmp_imitation`) and
+re-exports :class:`DMPError`, the coupling terms and the closed-loop pieces.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.linalg import expm, lstsq
 
 from .base import Skill
+from .dmp_coupling import Coupling, ObstacleAvoidance
+from .dmp_imitation import check_demo, ridge_fit
+from .dmp_system import DMPError, Maps, as_vector, discretise, goal_gain, simulate
+from .tracking import ClosedLoopResult, Plant, PointMass, track
 
-Coupling = Callable[[np.ndarray, np.ndarray, float], np.ndarray]
-
-
-class DMPError(ValueError):
-    """Bad input to a DMP: wrong shapes, non-finite values, non-increasing time, bad settings."""
-
-
-@dataclass
-class _Maps:
-    """Responses of the linear system on the grid ``t``: unit start, unit start-z, unit goal, each basis."""
-
-    t: np.ndarray          # [T] sample times
-    phase: np.ndarray      # [T] s(t)
-    features: np.ndarray   # [T, n_basis] s·ψ_i/Σψ
-    start_y: np.ndarray    # [T] y for y0 = 1
-    start_z: np.ndarray    # [T] z for y0 = 1
-    vel_y: np.ndarray      # [T] y for z0 = 1
-    vel_z: np.ndarray
-    goal_y: np.ndarray     # [T] y for g = 1
-    goal_z: np.ndarray
-    phi_y: np.ndarray      # [T, n_basis] y for w_i = 1
-    phi_z: np.ndarray
-
-
-@dataclass
-class ClosedLoopResult:
-    """Batched closed-loop rollout: agent states, commands and the DMP's desired states (time-major views)."""
-
-    t: np.ndarray            # [T]
-    positions: np.ndarray    # [pop, T, n]
-    velocities: np.ndarray   # [pop, T, n]
-    commands: np.ndarray     # [pop, T - 1, n]  (command k is applied between t_k and t_{k+1})
-    desired: np.ndarray      # [pop, T, n]
-
-
-@dataclass
-class PointMass:
-    """A vectorised point mass, ``m·v̇ = u − c·v``, semi-implicit Euler: ``v += dt·(u − c·v)/m; p += dt·v``."""
-
-    dt: float
-    mass: float = 1.0
-    damping: float = 0.0
-
-    def __call__(self, p: np.ndarray, v: np.ndarray, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        v = v + (self.dt / self.mass) * (u - self.damping * v if self.damping else u)
-        return p + self.dt * v, v
-
-
-@dataclass
-class ObstacleAvoidance:
-    """Steering-angle coupling term for point obstacles (Hoffmann et al. 2009, ICRA), any dimension.
-
-    For each obstacle ``o`` with ``r = o − y`` and the angle ``φ`` between ``r`` and the velocity ``z``::
-
-        C = γ · φ · exp(−β_φ·φ) · exp(−‖r‖ / d) · ‖z‖ · n̂,     n̂ = −r⊥ / ‖r⊥‖,  r⊥ = r − (r·ẑ)ẑ
-
-    i.e. ``z`` turned by 90° in the plane of ``(z, r)``, away from the obstacle (the 2-D/3-D
-    ``R·z`` of Hoffmann et al.).  ``φ·exp(−β_φ·φ)`` peaks at ``φ = 1/β_φ`` and is negligible for
-    obstacles beside or behind the motion; ``d`` (``None`` = ∞, the original form) limits the
-    influence to nearby obstacles.  A head-on obstacle (``r⊥ = 0``, ``φ = 0``) gives no steering.
-    Terms of several obstacles add up.  Defaults: ``γ = 1000``, ``β_φ = 20/π`` (the paper's).
-    """
-
-    obstacles: np.ndarray
-    gamma: float = 1000.0
-    beta: float = 20.0 / math.pi
-    distance: float | None = None
-
-    def __post_init__(self) -> None:
-        self.obstacles = np.atleast_2d(np.asarray(self.obstacles, dtype=float))
-        if self.obstacles.ndim != 2 or not np.all(np.isfinite(self.obstacles)):
-            raise DMPError(f"obstacles must be a finite [m, n_dims] array, got shape {self.obstacles.shape}")
-        if self.distance is not None and not self.distance > 0:
-            raise DMPError(f"distance must be positive or None, got {self.distance}")
-
-    def __call__(self, y: np.ndarray, z: np.ndarray, t: float) -> np.ndarray:
-        eps = 1e-12
-        r = self.obstacles - y[..., None, :]                      # [..., m, n]
-        zn = np.linalg.norm(z, axis=-1, keepdims=True)            # [..., 1]
-        zhat = (z / np.maximum(zn, eps))[..., None, :]            # [..., 1, n]
-        rn = np.linalg.norm(r, axis=-1, keepdims=True)            # [..., m, 1]
-        cos = np.clip(np.sum(r * zhat, axis=-1, keepdims=True) / np.maximum(rn, eps), -1.0, 1.0)
-        phi = np.arccos(cos)
-        r_perp = r - np.sum(r * zhat, axis=-1, keepdims=True) * zhat
-        rp = np.linalg.norm(r_perp, axis=-1, keepdims=True)
-        n_hat = np.where(rp > eps, -r_perp / np.maximum(rp, eps), 0.0)
-        gain = self.gamma * phi * np.exp(-self.beta * phi)
-        if self.distance is not None:
-            gain = gain * np.exp(-rn / self.distance)
-        return np.sum(gain * n_hat, axis=-2) * zn
-
-
-def _goal_gain(span: np.ndarray, amplitude: np.ndarray, floor: float) -> np.ndarray:
-    """``k = 1 + (span − A)·A / max(A², φ²)`` with ``span = g − y0`` (see the module doc)."""
-    return 1.0 + (span - amplitude) * amplitude / np.maximum(amplitude ** 2, floor ** 2)
-
-
-def _as_vector(value: Any, n: int, name: str) -> np.ndarray:
-    a = np.asarray(value, dtype=float)
-    if a.ndim == 0:
-        a = np.full(n, float(a))
-    if a.shape != (n,):
-        raise DMPError(f"{name} must have shape ({n},), got {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise DMPError(f"{name} must be finite, got {a}")
-    return a
+__all__ = ["DMP", "ClosedLoopResult", "Coupling", "DMPError", "ObstacleAvoidance", "PointMass"]
 
 
 class DMP(Skill):
@@ -248,7 +147,7 @@ class DMP(Skill):
         self.widths = math.log(2.0) / np.append(gaps, gaps[-1]) ** 2
         self.weights = np.zeros((self.n_dims, self.n_basis))
         self.coupling: Coupling | None = None
-        self._maps: _Maps | None = None
+        self._maps: Maps | None = None
         self._steps: dict[tuple[float, float], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
         self.reset()
 
@@ -281,7 +180,7 @@ class DMP(Skill):
 
     @start.setter
     def start(self, value: Any) -> None:
-        self._start = _as_vector(value, self.n_dims, "start")
+        self._start = as_vector(value, self.n_dims, "start")
 
     @property
     def goal(self) -> np.ndarray:
@@ -289,7 +188,7 @@ class DMP(Skill):
 
     @goal.setter
     def goal(self, value: Any) -> None:
-        self._goal = _as_vector(value, self.n_dims, "goal")
+        self._goal = as_vector(value, self.n_dims, "goal")
 
     @property
     def amplitude(self) -> np.ndarray:
@@ -297,7 +196,7 @@ class DMP(Skill):
 
     @amplitude.setter
     def amplitude(self, value: Any) -> None:
-        self._amplitude = _as_vector(value, self.n_dims, "amplitude")
+        self._amplitude = as_vector(value, self.n_dims, "amplitude")
 
     def forcing_gain(self, goal: Any = None, start: Any = None) -> np.ndarray:
         """``k_d`` of the goal scaling (ones when ``goal_scaling`` is off); broadcasts over leading axes."""
@@ -305,7 +204,7 @@ class DMP(Skill):
         y0 = self.start if start is None else np.asarray(start, dtype=float)
         if not self.goal_scaling:
             return np.ones(np.broadcast_shapes(g.shape, y0.shape))
-        return _goal_gain(g - y0, self._amplitude, self.floor)
+        return goal_gain(g - y0, self._amplitude, self.floor)
 
     @property
     def start_velocity(self) -> np.ndarray:
@@ -313,7 +212,7 @@ class DMP(Skill):
 
     @start_velocity.setter
     def start_velocity(self, value: Any) -> None:
-        self._start_velocity = _as_vector(value, self.n_dims, "start_velocity")
+        self._start_velocity = as_vector(value, self.n_dims, "start_velocity")
 
     # ------------------------------------------------------------------ basis and phase
     def phase(self, t: np.ndarray | float, duration: float | None = None) -> np.ndarray:
@@ -336,50 +235,16 @@ class DMP(Skill):
         return np.arange(int(round(t_end / self._dt)) + 1) * self._dt
 
     # ------------------------------------------------------------------ exact discretisation
-    def _discretise(self, h: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(Ad [K,2,2], Γ0 [K,2], Γ1 [K,2])`` with ``x⁺ = Ad·x + Γ0·u_k + Γ1·(u_{k+1} − u_k)``."""
-        h = np.atleast_1d(np.asarray(h, dtype=float))
-        M = np.zeros((h.size, 4, 4))
-        M[:, 0, 1] = h / tau
-        M[:, 1, 0] = -self.alpha * self.beta * h / tau
-        M[:, 1, 1] = -self.alpha * h / tau
-        M[:, 1, 2] = h / tau
-        M[:, 2, 3] = 1.0
-        E = expm(M)
-        return E[:, :2, :2], E[:, :2, 2], E[:, :2, 3]
-
     def _grid_steps(self, t: np.ndarray, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         h = np.diff(t)
         if np.allclose(h, h[0], rtol=1e-9, atol=0.0):
             key = (round(float(h[0]), 15), tau)
             if key not in self._steps:
-                self._steps[key] = self._discretise(h[:1], tau)
+                self._steps[key] = discretise(h[:1], tau, self.alpha, self.beta)
             return self._steps[key]
-        return self._discretise(h, tau)
+        return discretise(h, tau, self.alpha, self.beta)
 
-    @staticmethod
-    def _simulate(steps: tuple[np.ndarray, np.ndarray, np.ndarray], y: np.ndarray, z: np.ndarray,
-                  u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Advance ``(y, z)`` (any shape) through inputs ``u [T, *shape]``; return ``Y, Z [T, *shape]``."""
-        Ad, G0, G1 = steps
-        n = u.shape[0]
-        Y = np.empty_like(u)
-        Z = np.empty_like(u)
-        Y[0], Z[0] = y, z
-        uniform = Ad.shape[0] == 1
-        a = Ad.tolist()
-        g0 = G0.tolist()
-        g1 = G1.tolist()
-        for k in range(n - 1):
-            j = 0 if uniform else k
-            (a00, a01), (a10, a11) = a[j]
-            du = u[k + 1] - u[k]
-            yk, zk, uk = Y[k], Z[k], u[k]
-            Y[k + 1] = a00 * yk + a01 * zk + g0[j][0] * uk + g1[j][0] * du
-            Z[k + 1] = a10 * yk + a11 * zk + g0[j][1] * uk + g1[j][1] * du
-        return Y, Z
-
-    def _compute_maps(self, t: np.ndarray, tau: float) -> _Maps:
+    def _compute_maps(self, t: np.ndarray, tau: float) -> Maps:
         s = self.phase(t, tau)
         F = self.features(s)
         nb = self.n_basis
@@ -390,11 +255,11 @@ class DMP(Skill):
         z = np.zeros(3 + nb)
         y[0] = 1.0
         z[1] = 1.0
-        Y, Z = self._simulate(self._grid_steps(t, tau), y, z, u)
-        return _Maps(t=t, phase=s, features=F, start_y=Y[:, 0], start_z=Z[:, 0], vel_y=Y[:, 1],
-                     vel_z=Z[:, 1], goal_y=Y[:, 2], goal_z=Z[:, 2], phi_y=Y[:, 3:], phi_z=Z[:, 3:])
+        Y, Z = simulate(self._grid_steps(t, tau), y, z, u)
+        return Maps(t=t, phase=s, features=F, start_y=Y[:, 0], start_z=Z[:, 0], vel_y=Y[:, 1],
+                    vel_z=Z[:, 1], goal_y=Y[:, 2], goal_z=Z[:, 2], phi_y=Y[:, 3:], phi_z=Z[:, 3:])
 
-    def maps(self, t_end: float | None = None) -> _Maps:
+    def maps(self, t_end: float | None = None) -> Maps:
         """The (cached) responses on ``times(t_end)``: ``y(t_k) = start_y·y0 + vel_y·τẏ0 + goal_y·g + phi_y·w``."""
         t = self.times(t_end)
         m = self._maps
@@ -403,7 +268,7 @@ class DMP(Skill):
         if m.t.size == t.size:
             return m
         n = t.size
-        return _Maps(*(getattr(m, f)[:n] for f in m.__dataclass_fields__))
+        return Maps(*(getattr(m, f)[:n] for f in m.__dataclass_fields__))
 
     # ------------------------------------------------------------------ skill parameters
     def get_params(self) -> np.ndarray:
@@ -433,28 +298,6 @@ class DMP(Skill):
                 "amplitude": self.amplitude.tolist(), "floor": self.floor}
 
     # ------------------------------------------------------------------ imitation
-    def _check_demo(self, t: Any, Y: Any, name: str) -> tuple[np.ndarray, np.ndarray]:
-        t = np.asarray(t, dtype=float)
-        Y = np.asarray(Y, dtype=float)
-        if t.ndim != 1:
-            raise DMPError(f"{name}: time must be 1-D, got shape {t.shape}")
-        if Y.ndim == 1 and self.n_dims == 1:
-            Y = Y[:, None]
-        if Y.ndim != 2 or Y.shape != (t.size, self.n_dims):
-            raise DMPError(f"{name}: expected shape ({t.size}, {self.n_dims}) (samples, n_dims), got {Y.shape}")
-        if t.size < 3:
-            raise DMPError(f"{name}: needs at least 3 samples, got {t.size}")
-        if not np.all(np.isfinite(t)):
-            raise DMPError(f"{name}: time contains non-finite values")
-        bad = np.flatnonzero(~np.isfinite(Y).all(axis=1))
-        if bad.size:
-            raise DMPError(f"{name}: sample {bad[0]} is not finite ({Y[bad[0]]})")
-        dt = np.diff(t)
-        if np.any(dt <= 0):
-            k = int(np.flatnonzero(dt <= 0)[0])
-            raise DMPError(f"{name}: time must be strictly increasing (t[{k}] = {t[k]}, t[{k + 1}] = {t[k + 1]})")
-        return t - t[0], Y
-
     def imitate(self, t: np.ndarray | Sequence[np.ndarray], Y: np.ndarray | Sequence[np.ndarray], *,
                 velocities: np.ndarray | Sequence[np.ndarray] | None = None,
                 accelerations: np.ndarray | Sequence[np.ndarray] | None = None,
@@ -483,19 +326,20 @@ class DMP(Skill):
         As = [None] * len(ts) if accelerations is None else (list(accelerations) if many else [accelerations])
         if len(Vs) != len(ts) or len(As) != len(ts):
             raise DMPError("give one velocity/acceleration array per demonstration")
-        demos = [self._check_demo(tj, Yj, f"demonstration {j}") for j, (tj, Yj) in enumerate(zip(ts, Ys))]
+        demos = [check_demo(tj, Yj, self.n_dims, f"demonstration {j}")
+                 for j, (tj, Yj) in enumerate(zip(ts, Ys))]
         amplitude = np.mean([Yj[-1] - Yj[0] for _, Yj in demos], axis=0)
         floor = 0.1 * max(float(np.ptp(Yj, axis=0).max()) for _, Yj in demos) or 1e-3
         rows, targets, gains, starts, goals, vels, taus = [], [], [], [], [], [], []
         for j, ((tj, Yj), Vj, Aj) in enumerate(zip(demos, Vs, As)):
             name = f"demonstration {j}"
             Vj = np.gradient(Yj, tj, axis=0, edge_order=2) if Vj is None else \
-                self._check_demo(tj, Vj, name + " velocities")[1]
+                check_demo(tj, Vj, self.n_dims, name + " velocities")[1]
             tau = float(tj[-1])
             y0, g, v0 = Yj[0], Yj[-1], Vj[0]
             if method == "forcing":
                 Aj = np.gradient(Vj, tj, axis=0, edge_order=2) if Aj is None else \
-                    self._check_demo(tj, Aj, name + " accelerations")[1]
+                    check_demo(tj, Aj, self.n_dims, name + " accelerations")[1]
                 rows.append(self.features(self.phase(tj, tau)))
                 targets.append(tau ** 2 * Aj - self.alpha * (self.beta * (g - Yj) - tau * Vj))
             else:
@@ -503,7 +347,7 @@ class DMP(Skill):
                 base = np.outer(m.start_y, y0) + np.outer(m.vel_y, tau * v0) + np.outer(m.goal_y, g)
                 rows.append(m.phi_y)
                 targets.append(Yj - base)
-            gain = _goal_gain(g - y0, amplitude, floor) if self.goal_scaling else 1.0
+            gain = goal_gain(g - y0, amplitude, floor) if self.goal_scaling else 1.0
             gains.append(np.broadcast_to(gain, (tj.size, self.n_dims)))
             starts.append(y0)
             goals.append(g)
@@ -513,9 +357,9 @@ class DMP(Skill):
         b = np.concatenate(targets)
         k = np.concatenate(gains)
         if np.all(k == 1.0):
-            self.weights = self._ridge(F, b, ridge).T.copy()
+            self.weights = ridge_fit(F, b, ridge).T.copy()
         else:   # demos with different gains: one regression per dimension on rows k_jd·F_j
-            self.weights = np.stack([self._ridge(k[:, d, None] * F, b[:, d, None], ridge)[:, 0]
+            self.weights = np.stack([ridge_fit(k[:, d, None] * F, b[:, d, None], ridge)[:, 0]
                                      for d in range(self.n_dims)])
         self.amplitude = amplitude
         self.floor = floor
@@ -527,14 +371,6 @@ class DMP(Skill):
         self.dt = float((t0[-1] - t0[0]) / (t0.size - 1))
         self.reset()
         return self
-
-    def _ridge(self, F: np.ndarray, b: np.ndarray, ridge: float) -> np.ndarray:
-        """``argmin ‖F·w − b‖² + λ‖w‖²``, ``λ = ridge·trace(FᵀF)/n_basis`` (lstsq on the stacked system)."""
-        lam = ridge * float(np.sum(F * F)) / self.n_basis
-        if lam > 0:
-            F = np.vstack([F, math.sqrt(lam) * np.eye(self.n_basis)])
-            b = np.vstack([b, np.zeros((self.n_basis, b.shape[1]))])
-        return lstsq(F, b, lapack_driver="gelsy", check_finite=False)[0]
 
     def _scaled(self, W: np.ndarray, g: np.ndarray, y0: np.ndarray) -> np.ndarray:
         """Weights with the goal-scaling gain applied, ``k[pop, n, None]·W`` (``W`` itself when off)."""
@@ -559,7 +395,7 @@ class DMP(Skill):
             return np.broadcast_to(default, (pop, self.n_dims))
         a = np.asarray(values, dtype=float)
         if a.ndim <= 1:
-            return np.broadcast_to(_as_vector(a, self.n_dims, name), (pop, self.n_dims))
+            return np.broadcast_to(as_vector(a, self.n_dims, name), (pop, self.n_dims))
         if a.shape != (pop, self.n_dims) or not np.all(np.isfinite(a)):
             raise DMPError(f"{name} must be finite with shape ({self.n_dims},) or ({pop}, {self.n_dims}), "
                            f"got {a.shape}")
@@ -664,7 +500,7 @@ class DMP(Skill):
                 raise DMPError(f"observation must hold position and velocity ({2 * self.n_dims} numbers), "
                                f"got {a.size}")
             p, v = a[:self.n_dims], a[self.n_dims:2 * self.n_dims]
-        return _as_vector(p, self.n_dims, "observed position"), _as_vector(v, self.n_dims, "observed velocity")
+        return as_vector(p, self.n_dims, "observed position"), as_vector(v, self.n_dims, "observed velocity")
 
     def reset(self, obs: Any = None) -> None:
         """Start an execution: from the observed position and velocity, or from ``start``/``start_velocity``.
@@ -712,8 +548,7 @@ class DMP(Skill):
         self._k += 1
         return u
 
-    def rollout_closed_loop(self, W: np.ndarray | None, plant: Callable[[np.ndarray, np.ndarray, np.ndarray],
-                            tuple[np.ndarray, np.ndarray]], *, position: Any = None, velocity: Any = None,
+    def rollout_closed_loop(self, W: np.ndarray | None, plant: Plant, *, position: Any = None, velocity: Any = None,
                             t_end: float | None = None, goal: Any = None) -> ClosedLoopResult:
         """Batched closed-loop tracking: every member's agent follows its own DMP with :meth:`act`'s law.
 
@@ -752,29 +587,7 @@ class DMP(Skill):
                              for a in self._integrate(W, t, self.coupling, g, y0, v0))
             vel_d = z_d / self._duration
         acc_d = self.acceleration(pos_d, vel_d, forcing, g, c)
-        # the desired and feed-forward parts of the law do not depend on the agent: precompute them
-        if self.control == "force":
-            drive = self.kp * pos_d + self.kd * vel_d + self.feedforward * acc_d
-            kp, kd = self.kp, self.kd
-        else:
-            drive = vel_d + self.kp * pos_d
-            kp, kd = self.kp, 0.0
-        drive /= self.action_scale
-        kp, kd = kp / self.action_scale, kd / self.action_scale
-        lim = self.action_limit
-        P = np.empty((T, pop, n_dims))
-        V = np.empty_like(P)
-        U = np.empty((T - 1, pop, n_dims))
-        P[0] = self._boundary(position, self.start, "position", pop)
-        V[0] = self._boundary(velocity, self.start_velocity, "velocity", pop)
-        p, v = P[0], V[0]
-        for k in range(T - 1):
-            u = U[k]
-            np.subtract(drive[k], kp * p, out=u)
-            u -= kd * v
-            if lim is not None:
-                np.clip(u, -lim, lim, out=u)
-            p, v = plant(p, v, u)
-            P[k + 1], V[k + 1] = p, v
-        P, V, U, D = (a.transpose(1, 0, 2) for a in (P, V, U, pos_d))   # [pop, T, n] views
-        return ClosedLoopResult(t=t, positions=P, velocities=V, commands=U, desired=D)
+        return track(plant, t, self._boundary(position, self.start, "position", pop),
+                     self._boundary(velocity, self.start_velocity, "velocity", pop), pos_d, vel_d, acc_d,
+                     control=self.control, kp=self.kp, kd=self.kd, feedforward=self.feedforward,
+                     action_scale=self.action_scale, action_limit=self.action_limit)
