@@ -89,6 +89,7 @@ Version history
 
 from __future__ import annotations
 
+import operator
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -147,6 +148,7 @@ class OptionsEnv(gym.Env):
         self.metadata = dict(getattr(env, "metadata", {}))
         self._mask_of = initiation_masks(self.options)
         self.world_obs: Any = None
+        self._obs: Any = None
         self.transition: Transition | None = None
         self.trace: list[Transition] = []
         self._decisions = 0
@@ -181,7 +183,7 @@ class OptionsEnv(gym.Env):
         """``bool[n_options]``: options whose initiation set holds the current world state."""
         if self.world_obs is None:
             raise RuntimeError("call reset() before action_masks()")
-        return np.array(self._mask_of(self.world_obs), dtype=bool)
+        return self._mask_of(self.world_obs).copy()
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
@@ -195,7 +197,8 @@ class OptionsEnv(gym.Env):
         self.transition, self.trace = None, []
         info = dict(info)
         info["action_mask"] = self.action_masks()
-        return self._observe(self.world_obs), info
+        self._obs = self._observe(self.world_obs)
+        return self._obs, info
 
     def step(self, action):
         """Run option ``action`` to its termination; see the module docstring."""
@@ -205,39 +208,48 @@ class OptionsEnv(gym.Env):
         """:meth:`step` with a step budget: the option is cut (``truncated``) after ``max_steps`` primitive steps."""
         if self.world_obs is None:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
+        try:
+            a = operator.index(action)
+        except TypeError:
+            a = -1
+        if not 0 <= a < len(self.options):
             raise ValueError(f"action {action!r} is not an option index in [0, {len(self.options)})")
         if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
             raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
-        a = int(action)
         option = self.options[a]
         self._decisions += 1
         cut = self.max_decisions is not None and self._decisions >= self.max_decisions
-        obs = self._observe(self.world_obs)
+        obs = self._obs
         if not option.initiation(self.world_obs):
             if self.invalid_action == "raise":
                 option.check_initiation(self.world_obs)
-            self.transition = Transition(obs, a, self.invalid_penalty, obs, 1.0, False, cut, 0)
+            self._obs = self._observe(self.world_obs)                  # new data on every call
+            self.transition = Transition(obs, a, self.invalid_penalty, self._obs, 1.0, False, cut, 0)
             self.trace = []
             info = {"k": 0, "discounted_return": 0.0, "discount": 1.0, "primitive_return": 0.0,
                     "option": option.name, "invalid_option": True, "steps": self._steps,
                     "action_mask": self.action_masks()}
-            return obs, self.invalid_penalty, False, cut, info
-        budgets = [b for b in (max_steps, None if self.max_steps is None else self.max_steps - self._steps)
-                   if b is not None]
+            return self._obs, self.invalid_penalty, False, cut, info
+        budget = max_steps
+        if self.max_steps is not None:
+            left = self.max_steps - self._steps
+            budget = left if budget is None else min(budget, left)
         hook = None if self.interruption is None else self.interruption.hook(a)
         res = run_option(self.env, self.world_obs, option, self.gamma, self.np_random, action=a, interrupt=hook,
-                         max_steps=min(budgets) if budgets else None, max_option_steps=self.max_option_steps)
+                         max_steps=budget, max_option_steps=self.max_option_steps)
         self._interruptions += int(res.interrupted)
         t = res.transition
         self.world_obs = t.next_obs
         self._steps += t.k
-        primitive = float(sum(step.reward for step in res.trace))
+        primitive = res.primitive_return
         terminated = t.terminated
         truncated = t.truncated or (not terminated and (cut or (self.max_steps is not None
                                                                  and self._steps >= self.max_steps)))
-        next_obs = self._observe(self.world_obs)
-        self.transition = Transition(obs, a, t.reward, next_obs, t.discount, terminated, truncated, t.k)
+        next_obs = self._obs = self._observe(self.world_obs)
+        if self.observation is None and truncated == t.truncated:
+            self.transition = t                                   # already the transition, in the world's terms
+        else:
+            self.transition = Transition(obs, a, t.reward, next_obs, t.discount, terminated, truncated, t.k)
         self.trace = res.trace
         info = {"k": t.k, "discounted_return": t.reward, "discount": t.discount, "primitive_return": primitive,
                 "option": option.name, "invalid_option": False, "interrupted": res.interrupted,

@@ -40,6 +40,10 @@ DEFAULT_MAX_OPTION_STEPS = 10_000
 """The default safety cap on one execution of an option, in primitive steps."""
 
 
+def _positive_int(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
+
+
 class RunawayOptionError(RuntimeError):
     """An option ran past its safety cap of primitive steps without terminating."""
 
@@ -52,6 +56,8 @@ class OptionResult:
     trace: list[Transition] = field(default_factory=list)
     info: dict[str, Any] = field(default_factory=dict)
     interrupted: bool = False
+    primitive_return: float = 0.0
+    """``Σ r_i``, the undiscounted sum of the option's rewards."""
 
     @property
     def next_obs(self) -> Any:
@@ -81,10 +87,9 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         InitiationError: ``obs ∉ I_o``.
         RunawayOptionError: the option would run past ``max_option_steps``.
     """
-    if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
-        raise ValueError(f"option {option.name!r}: max_steps must be a positive integer or None, got {max_steps!r}")
-    if max_option_steps is not None and (int(max_option_steps) != max_option_steps or max_option_steps < 1):
-        raise ValueError(f"max_option_steps must be a positive integer or None, got {max_option_steps!r}")
+    for name, value in (("max_steps", max_steps), ("max_option_steps", max_option_steps)):
+        if value is not None and not (type(value) is int and value >= 1) and not _positive_int(value):
+            raise ValueError(f"option {option.name!r}: {name} must be a positive integer or None, got {value!r}")
     if _depth > 64:
         raise RecursionError(f"option {option.name!r}: options calling options nested deeper than 64")
     option.check_initiation(obs)
@@ -131,4 +136,4 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
                 "(None removes it)")
     transition = Transition.from_rewards(start, option if action is None else action, rewards, obs,
                                          gamma, terminated, truncated)
-    return OptionResult(transition, trace, info, interrupted)
+    return OptionResult(transition, trace, info, interrupted, float(sum(rewards)))

@@ -24,8 +24,6 @@ PACKAGES = ("worlds", "options", "skills", "skillworks")
 OURS = set(PACKAGES) | {"examples"}
 SKILLS_MAY_USE = {"options.values", "options.transition", "options.checkpoint", "options.protocol"}
 LINE_LIMIT = 600
-LONG_BEFORE = {"options/values.py", "skills/dmp.py", "worlds/grid.py", "worlds/physics.py"}
-"""Library modules already over the limit before the application moved out of examples/ (to be split)."""
 
 
 def _modules() -> list[Path]:
@@ -108,9 +106,6 @@ def test_the_rules_see_every_kind_of_import():
 @pytest.mark.parametrize("path", _modules() + sorted((ROOT / "examples").glob("*.py")),
                          ids=lambda p: str(p.relative_to(ROOT)))
 def test_modules_are_at_most_600_lines(path):
-    rel = path.relative_to(ROOT).as_posix()
-    if rel in LONG_BEFORE:
-        pytest.xfail(f"{rel} was over {LINE_LIMIT} lines before this layout: split it and drop it from LONG_BEFORE")
     assert len(path.read_text(encoding="utf-8").splitlines()) <= LINE_LIMIT
 
 
