@@ -1,4 +1,4 @@
-"""The one JSON line per benchmark figure (spec §9), shared by every ``benchmarks/bench_*.py``."""
+"""The one JSON line per benchmark figure (`{figure, value, unit, peer, peer_value, ratio}`), shared by every ``benchmarks/bench_*.py``."""
 
 from __future__ import annotations
 

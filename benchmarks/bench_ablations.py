@@ -1,4 +1,4 @@
-"""Ablation-runner benchmark (issue 7): the hallway suite's wall time and the runner's overhead per run.
+"""Ablation-runner benchmark: the hallway suite's wall time and the runner's overhead per run.
 
 Figures, from one run of the built-in ``hallway-options`` suite (5 variants × 10 seeds,
 skillworks/experiments/ablations.py) on the local backend with 2 worker processes (both cores busy),

@@ -1,4 +1,4 @@
-"""DMP benchmark, spec §8: fit, one rollout, 100 rollouts, RMS — side by side with the DMP libraries.
+"""DMP benchmark (2-D, 500 steps, 50 basis functions per dimension): fit, one rollout, 100 rollouts, RMS — side by side with the DMP libraries.
 
 Task: a 2-D demonstration of 500 samples over 1 s, ``x = t``, ``y = 0.5·sin 2πt``, 50 basis
 functions per dimension.  Measured in one run (CPU time, median of ``--repeats``):
@@ -17,7 +17,7 @@ sample times.  BLAS is pinned to one thread (before NumPy loads) for every libra
 on a shared 2-core machine OpenBLAS threads make small solves 20× slower.
 
 Usage: ``python benchmarks/bench_dmp.py [--repeats N] [--plot docs/img/dmp_goals.png]``.
-Prints a report, then one JSON line per figure (spec §9): ``dmp_rollout_100`` (ratio = peer/ours),
+Prints a report, then one JSON line per figure: ``dmp_rollout_100`` (ratio = peer/ours),
 ``dmp_rms`` (ratio = ours/peer), ``dmp_fit`` (ratio = peer/ours), ``dmp_closed_loop_100`` (no peer).
 """
 
@@ -169,7 +169,7 @@ def plot_goals(path: str) -> None:
     t = np.linspace(0.0, 1.0, N_SAMPLES)
     m = 10 * t ** 3 - 15 * t ** 4 + 6 * t ** 5                    # minimum-jerk 0 → 1
     reach = np.c_[m, 0.6 * np.sin(np.pi * m) ** 2 + 0.2 * m]
-    panels = [("spec §8 demo (ends moving: overshoot, then converges)", demo(t), False,
+    panels = [("benchmark demo (ends moving: overshoot, then converges)", demo(t), False,
                [[1.0, 0.0], [1.3, 0.4], [0.8, -0.4], [1.5, -0.2], [0.6, 0.3]]),
               ("rest-to-rest reach, default: the shape shifts", reach, False,
                [[1.0, 0.2], [1.4, 0.6], [0.7, -0.3], [1.2, -0.1], [0.4, 0.5]]),
@@ -212,7 +212,7 @@ def main() -> None:
     mp = bench_movement_primitives(args.repeats, rng)
     pd = bench_pydmps(args.repeats, rng)
 
-    print(f"DMP, spec §8 task: {N_SAMPLES} samples over 1 s, {N_BASIS} basis functions/dim, 2-D; "
+    print(f"DMP benchmark task: {N_SAMPLES} samples over 1 s, {N_BASIS} basis functions/dim, 2-D; "
           f"CPU time, median of {args.repeats}")
     print(f"{'':28s}{'fit':>12s}{'1 rollout':>12s}{'100 rollouts':>14s}{'RMS':>11s}")
     print(f"{'skillworks':28s}{ours['fit'] * 1e3:10.2f}ms{ours['rollout_1'] * 1e3:10.3f}ms"

@@ -1,11 +1,11 @@
 """Episodes-to-solve of the black-box optimisers on the lecture particle, side by side with pycma.
 
-Task (spec §7, §8): 200-step episodes from rest; solved = the first *evaluated*
+Task (the lecture particle): 200-step episodes from rest; solved = the first *evaluated*
 episode with return ≥ −57.615 (within 5 % of the best known −54.871).  Every
 evaluated episode counts.  Structured policy: stable linear, μ0 = 0; unstructured:
 tied linear, μ0 = 1 (the lecture's starts).  Medians over seeds 1–5; a run that
 has not solved within ``BUDGET`` episodes counts as unsolved (∞).  The peer,
-``cma.CMAEvolutionStrategy`` run directly as PEERS.md describes (σ0 = 1, default
+``cma.CMAEvolutionStrategy`` run directly through its ask/tell loop (σ0 = 1, default
 population), runs in the same process.
 
 Figures: ``particle_structured_episodes`` and ``particle_unstructured_episodes``

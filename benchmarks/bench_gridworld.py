@@ -1,4 +1,4 @@
-"""Gridworld benchmark (issue 2, deliverable 8): random-step throughput, side by side with simpleenvs.
+"""Gridworld benchmark: random-step throughput, side by side with simpleenvs.
 
 Figures, each measured in this one run (CPU time of this process, so other load on a shared
 machine slows both sides alike rather than whichever runs while it peaks):
@@ -14,7 +14,7 @@ machine slows both sides alike rather than whichever runs while it peaks):
   deterministic moves, ε = 0.1, α = 1/8: the median over ``Q_SEEDS`` seeds of the episodes
   until the greedy policy's exact expected steps from the start are ≤ 1.1 × the optimal
   expected steps (:func:`skillworks.experiments.hallway.episodes_to_near_optimal`).  Peer: simpleoptions'
-  median of 3 episodes as recorded in SPEC §8 (not re-run here).  Ratio = ours / peer.
+  median of 3 episodes as recorded on this kind of machine (not re-run here).  Ratio = ours / peer.
 * ``hallway_replication_seconds`` — wall time of ``skillworks hallway`` on its defaults
   (planning + 30 seeds × 6 learning runs on 2 worker processes).  No peer.
 
@@ -158,7 +158,7 @@ def smdp_q_g1_episodes(seeds: int = Q_SEEDS) -> float:
     print(f"  episodes to a greedy policy within 1.1x of the optimal expected steps: median {median:g}"
           f" (quartiles {np.percentile([np.inf if e is None else e for e in episodes], [25, 75]).tolist()},"
           f" {never} seeds not within 200 episodes); simpleoptions (recorded) {SIMPLEOPTIONS_EPISODES:g}")
-    emit("smdp_q_g1_episodes", median, "episodes", "simpleoptions (SPEC §8, recorded)", SIMPLEOPTIONS_EPISODES,
+    emit("smdp_q_g1_episodes", median, "episodes", "simpleoptions (recorded)", SIMPLEOPTIONS_EPISODES,
          median / SIMPLEOPTIONS_EPISODES)
     return median
 

@@ -1,7 +1,7 @@
 """Hierarchy vs flat deep RL on the pymunk worlds: skills as options + a learned high level, beside flat PPO.
 
 One function per task (``fourrooms`` here; ``kitchen`` from ``benchmarks/_kitchen_tasks.py``), each
-printing a human-readable report and its JSON figure lines (spec §9):
+printing a human-readable report and its JSON figure lines:
 
 * ``fourrooms_success`` — continuous four rooms (random start, goal G1 = the east
   hallway, 500-step episodes): greedy success of SMDP Q-learning over the eight
@@ -177,7 +177,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         "imitation-only hierarchy's steps)")
     p.add_argument("--full", action="store_true", help="give PPO the fair budget: 10× the hierarchy's steps")
     p.add_argument("--start", default="random", choices=["random", "corner"],
-                   help="four rooms: random starts (the figures of issue 6) or the paper's corner")
+                   help="four rooms: random starts (the README's figures) or the paper's corner")
     p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes for PPO seeds")
     args = p.parse_args(argv)
     t0 = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Tabular option-critic on the four-rooms transfer task (Bacon, Harb & Precup 2017; spec §7).
+"""Tabular option-critic on the four-rooms transfer task (Bacon, Harb & Precup 2017).
 
 Per seed: uniform non-goal starts, goal G1 (east doorway) for 1000 episodes, then
 a random cell of the lower-right room for 1000 more; γ = 0.99, slip replaces the
@@ -6,7 +6,7 @@ intended move (2/3 intended, 1/9 each other move).  Reported, averaged over seed
 
 * episodes/s of the learner (all 2000 episodes, 4 options), against the ≈ 27
   episodes/s recorded for the published reference code on this kind of machine
-  (PEERS.md; it is not installable here, so it is not re-run side by side);
+  (recorded on this kind of machine; it is not installable here, so it is not re-run side by side);
 * mean steps per episode over episodes 900–1000 and 1900–2000 for 4 and 8
   options, divided by the optimal floor (value iteration: mean over uniform
   starts of the optimal expected steps) of the goal in force — for 1900–2000 the
@@ -20,7 +20,7 @@ code's recorded steps over *its own* floors (its dynamics slip after the move:
 floors 8.4 and 9.5); its recorded steps are the 0-based index of the last step,
 so one step is added to each before dividing.
 
-Also printed: ``intra_option_value_error`` (issue 5), the RMS error of intra-option
+Also printed: ``intra_option_value_error``, the RMS error of intra-option
 Q-learning's option values after 200k uniformly random primitive steps against the
 exact ``Q_O*`` of the hallway options (:func:`skillworks.experiments.option_learning.intra_option_value_error`).
 """
@@ -45,7 +45,7 @@ from worlds.layouts import G1  # noqa: E402
 SEEDS = range(10)
 PEER = "reference option-critic code (recorded)"
 PEER_EPS = 27.0
-# Recorded (PEERS.md) steps of the reference code, +1 for its 0-based step count, over its own floors.
+# Recorded steps of the reference code, +1 for its 0-based step count, over its own floors.
 PEER_RATIO = {"oc4_900": (12.4 + 1) / 8.4, "oc4_1900": (31.7 + 1) / 9.5, "oc8_1900": (18.9 + 1) / 9.5}
 
 

@@ -1,4 +1,4 @@
-"""Pymunk worlds benchmark (issue 3, deliverable 6): step throughput, overhead, gym-pusht, render time.
+"""Pymunk worlds benchmark: step throughput, overhead, gym-pusht, render time.
 
 Figures, each measured in this one run, as CPU time of the process doing the work
 (so other load on a shared machine slows each side alike rather than whichever

@@ -10,7 +10,7 @@ with ``x(s)`` one-hot (tabular: ``θ`` is a ``[n_states, n_options]`` table) or
     ∇_θ log π(o|s) = x(s) (e_o − π(·|s))ᵀ        (zero for options outside O(s)).
 
 REINFORCE with a baseline on the SMDP transitions ``(s_t, o_t, R_t, d_t)`` of one
-episode (``R_t = Σ γ^i r_i`` and ``d_t = γ^k`` of the option, spec §2):
+episode (``R_t = Σ γ^i r_i`` and ``d_t = γ^k`` of the option, :mod:`options.transition`):
 
     G_t = R_t + d_t G_{t+1}                         (options.values.discounted_returns)
     θ  ← θ + α Γ_t (G_t − b(s_t)) ∇_θ log π(o_t|s_t),    Γ_t = Π_{i<t} d_i

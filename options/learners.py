@@ -1,7 +1,7 @@
 """Tabular action-value learners over actions or options, and selection rules.
 
 One update serves primitive steps and options because the transition carries
-its own discount (spec §2):
+its own discount (:mod:`options.transition`):
 
 * Q-learning / SMDP Q-learning (Bradtke & Duff 1995; Sutton, Precup & Singh 1999)::
 

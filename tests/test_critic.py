@@ -181,7 +181,7 @@ def test_floor_satisfies_bellman_optimality_and_its_policy_evaluation():
     P_pi = env.P[np.arange(env.n_cells), greedy][np.ix_(ok, ok)]
     T_pi = np.linalg.solve(np.eye(ok.sum()) - P_pi, np.ones(ok.sum()))
     np.testing.assert_allclose(T[ok], T_pi, atol=1e-8)
-    # PEERS.md records ≈ 15.0 for the original goal with these dynamics.
+    # The optimal floor is ≈ 15.0 for the original goal with these dynamics.
     assert mean_floor(env) == pytest.approx(15.0, abs=0.05)
 
 

@@ -1,6 +1,6 @@
 """DMP: reproduction, generalisation, exact integration, batching, closed loop, coupling, save/load.
 
-Every pitfall of spec §4 is a test: the (g − y0) explosion when start = goal, a phase that has
+Every pitfall seen in existing DMP libraries is a test: the (g − y0) explosion when start = goal, a phase that has
 not decayed by the end, ignored start velocity, ill-conditioned fits, isotropic noise over
 weights of very different effect.
 """
@@ -12,7 +12,7 @@ from scipy.integrate import solve_ivp
 from options.checkpoint import CheckpointError, save
 from skills.dmp import DMP, DMPError, ObstacleAvoidance, PointMass
 
-ANCHOR_RMS = 3.1e-2  # the best peer (pydmps) on the spec §8 task
+ANCHOR_RMS = 3.1e-2  # the best peer (pydmps) on the benchmark task
 
 
 def spec_demo(n: int = 500) -> tuple[np.ndarray, np.ndarray]:

@@ -352,7 +352,7 @@ def test_bad_arguments():
 
 @pytest.mark.slow
 def test_cartpole_reinforce_reaches_500_steps():
-    """The course's CartPole run (examples/course.py): a (32,) MLP reaches a 500-step episode within 600."""
+    """The course's CartPole run (skillworks/experiments/course.py): a (32,) MLP reaches a 500-step episode within 600."""
     env = gym.make("CartPole-v1")
     learner = Reinforce(env, MLPPolicy(4, 2, hidden=(32,), seed=0), gamma=0.99, lr=1e-2,
                         normalize_advantages=True, seed=0)

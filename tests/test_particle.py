@@ -1,4 +1,4 @@
-"""The lecture particle (spec §7): hand-computed steps, batch = single steps, check_env, bad input."""
+"""The lecture particle: hand-computed steps, batch = single steps, check_env, bad input."""
 
 import warnings
 
@@ -63,7 +63,7 @@ def test_batch_step_equals_single_steps_exactly():
 def test_batch_rollout_equals_env_episode_and_best_known_return():
     theta = np.array([1.60336361, 1.87641182, 0.97997297, 1.26596004, 2.0, 2.0])
 
-    def policy(s):  # the stable linear policy of spec §7, written out
+    def policy(s):  # the lecture's stable linear policy, written out
         t = np.array([theta[4], theta[5], 0.0, 0.0])
         v = np.exp(theta[:4]) * (t - s)
         return 10 * v[..., :2] + 10 * v[..., 2:]

@@ -65,7 +65,7 @@ at least −57.615 (within 5 %) counts as solved.
 
 ## Version history
 
-* v0: initial version (spec §7 of Skillworks).
+* v0: initial version (the micro-data policy-search lecture's particle).
 """
 
 from __future__ import annotations

@@ -55,7 +55,7 @@ render_mode=None)``; ``render_mode="rgb_array"`` draws a 256×256 frame,
 
 ## Version history
 
-* v0: initial version (spec §7 of Skillworks).
+* v0: initial version (the policy-gradient lecture's pendulum).
 """
 
 from __future__ import annotations

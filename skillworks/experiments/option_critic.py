@@ -1,4 +1,4 @@
-"""Option-critic transfer curve on the four rooms (Bacon, Harb & Precup 2017, spec §7).
+"""Option-critic transfer curve on the four rooms (Bacon, Harb & Precup 2017).
 
 Run ``python -m skillworks.experiments.option_critic`` (``--help`` for the settings).
 Per seed: uniform non-goal starts, goal G1 (the east doorway) for ``episodes``
