@@ -35,6 +35,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "kitchen": ("skillworks.experiments.kitchen", "kitchen world: learned skills composed by options"),
     "option-learning": ("skillworks.experiments.option_learning",
                         "intra-option Q-learning, discovered options, interruption"),
+    "option-critic": ("skillworks.experiments.option_critic",
+                      "option-critic transfer in the four rooms: 4 and 8 options vs actor-critic and SARSA(0)"),
     "course": ("skillworks.experiments.course", "course reproductions: ES and policy gradients on the lecture tasks"),
     "ablate": ("skillworks.experiments.ablations", "run an ablation sweep (built-in suite or TOML/JSON file); resumable"),
     "bench": ("skillworks.bench", "list or run the benchmarks (benchmarks/bench_*.py of a source checkout)"),

@@ -339,16 +339,3 @@ class RunFolder:
 
     def __repr__(self) -> str:
         return f"RunFolder({str(self.path)!r}, rows={len(self.metrics)})"
-
-
-def run_from_args(config_cls: type, run: Any, args: Any) -> dict[str, Any]:
-    """An argparse tail: ``config_cls`` from the parsed ``args`` (fields by name, lists as
-    tuples), ``run(config, args.run_dir, progress=not args.quiet)``, then print its
-    ``summary.md`` and run folder (:mod:`skillworks.experiments.option_critic` still uses it;
-    the other experiments go through :func:`skillworks.commands.experiment_main`)."""
-    names = {f.name for f in dataclasses.fields(config_cls)}
-    config = config_cls(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in vars(args).items() if k in names})
-    summary = run(config, args.run_dir, progress=not args.quiet)
-    print((Path(summary["run_dir"]) / "summary.md").read_text(encoding="utf-8"))
-    print(f"run folder: {summary['run_dir']}  ({summary['seconds']:.1f} s)")
-    return summary

@@ -176,3 +176,10 @@ def test_installed_wheel_finds_its_skills_and_has_no_benchmarks(wheel, tmp_path)
                          capture_output=True, text=True)
     assert out.returncode == 2 and len(out.stderr.splitlines()) == 1, out.stderr
     assert "ship with the source, not the wheel" in out.stderr
+    for args in (["hallway", "--seeds", "1", "--episodes", "5", "--no-planning", "--out", "grid"],
+                 ["hallway", "--world", "continuous", "--seeds", "1", "--episodes", "3", "--eval-episodes", "1",
+                  "--learners", "smdp_q", "--no-gif", "--heldout-starts", "2", "--out", "continuous"]):
+        out = subprocess.run([sys.executable, "-m", "skillworks.cli", *args, "--quiet"], cwd=tmp_path, env=env,
+                             capture_output=True, text=True)
+        assert out.returncode == 0, out.stderr
+        assert (tmp_path / args[-1] / "config.json").exists() and (tmp_path / args[-1] / "metrics.csv").exists()

@@ -74,3 +74,16 @@ def test_learner_choice_runs_each_high_level_learner():
     assert learning_run(config, "G1", "H", 0).shape == (15,)
     with pytest.raises(ValueError, match="unknown learner 'dqn'"):
         HallwayConfig(learner="dqn")
+
+
+def test_curves_are_bit_identical_to_those_recorded_before_the_learner_protocol():
+    """Steps per episode of every (learner, goal, option set, seed) in ``tests/data/hallway_curves.json``,
+    recorded from the learners' own episode loops before one SMDP loop served them all."""
+    import json
+
+    recorded = json.loads((Path(__file__).parent / "data" / "hallway_curves.json").read_text())["curves"]
+    assert len(recorded) == 28
+    for key, steps in recorded.items():
+        learner, goal, option_set, seed = key.split("|")
+        config = HallwayConfig(learner=learner, episodes=len(steps))
+        assert learning_run(config, goal, option_set, int(seed)).tolist() == steps, key

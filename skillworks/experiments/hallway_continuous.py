@@ -258,8 +258,9 @@ def run(config: ContinuousConfig | None = None, run_dir: str | Path | None = Non
             res = learn_and_evaluate(name, config, options, seed)
             results[name].append(res)
             if (name, seed) not in done:
-                folder.log_many([{"learner": name, "seed": seed, "episode": h["episode"], "steps": h["steps"],
-                                  "decisions": h["decisions"], "success": int(h["success"])} for h in res["history"]])
+                folder.log_many([{"learner": name, "seed": seed, "episode": e, "steps": h["steps"],
+                                  "decisions": h["decisions"], "success": int(h["success"])}
+                                 for e, h in enumerate(res["history"])])
             bar.update()
     bar.close()
 

@@ -1,6 +1,6 @@
 """Option-critic transfer curve on the four rooms (Bacon, Harb & Precup 2017).
 
-Run ``python -m skillworks.experiments.option_critic`` (``--help`` for the settings).
+Run ``skillworks option-critic`` (``--help`` for the settings).
 Per seed: uniform non-goal starts, goal G1 (the east doorway) for ``episodes``
 episodes, then the goal moves to a random cell of the lower-right room
 (:func:`transfer_goal`) for as many more; γ = 0.99; moves: intended with
@@ -25,11 +25,11 @@ an interrupted run resumes), ``transfer.png`` and ``summary.md``.
 
 from __future__ import annotations
 
-import argparse
 import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -38,10 +38,11 @@ from options.critic import OptionCriticConfig, TabularOptionCritic, mean_floor
 from options.env import OptionsEnv
 from options.learners import SARSA
 from options.option import Option
-from skillworks.runs import run_from_args
 from worlds.grid import GridWorld
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2
+
+from ..commands import Command, doc_summary, experiment_main
 
 __all__ = ["transfer_goals", "transfer_goal", "TransferRun", "four_rooms_transfer", "VARIANTS",
            "TransferConfig", "run_seed", "smooth", "run", "build_parser", "main"]
@@ -99,15 +100,40 @@ def four_rooms_transfer(config: OptionCriticConfig, n_before: int = 1000, n_afte
 class TransferConfig:
     """Settings of the transfer experiment."""
 
-    variants: tuple[str, ...] = VARIANTS
+    variants: tuple[Literal["OC 4", "OC 8", "AC-PG", "SARSA(0)"], ...] = VARIANTS
+    """Learners: option-critic with 4 or 8 options, one option (actor-critic), SARSA(0) on primitives."""
     seeds: int = 5
+    """Seeds per learner."""
     seed: int = 0
+    """First seed."""
     episodes: int = 1000
+    """Episodes before (and again after) the goal moves."""
     gamma: float = 0.99
+    """Discount γ."""
     sarsa_alpha: float = 0.5
+    """Step size of SARSA(0)."""
     sarsa_epsilon: float = 0.01
+    """Exploration ε of SARSA(0)."""
     max_steps: int = 1000
+    """Primitive step limit of an episode."""
     smooth: int = 20
+    """Moving-average width of the plotted curves."""
+
+    def __post_init__(self):
+        self.variants = tuple(self.variants)
+        for v in self.variants:
+            if v not in VARIANTS:
+                raise ValueError(f"unknown variant {v!r}; choose from {list(VARIANTS)}")
+        for name in ("seeds", "episodes", "max_steps", "smooth"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        if self.episodes < 100:
+            raise ValueError(f"episodes must be at least 100 (the summary averages the last 100), got {self.episodes}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ValueError(f"gamma must lie in (0, 1], got {self.gamma}")
+        if not 0.0 < self.sarsa_alpha <= 1.0 or not 0.0 <= self.sarsa_epsilon <= 1.0:
+            raise ValueError(f"sarsa_alpha must lie in (0, 1] and sarsa_epsilon in [0, 1], got "
+                             f"{self.sarsa_alpha}, {self.sarsa_epsilon}")
 
 
 def run_seed(config: TransferConfig, variant: str, seed: int) -> list[int]:
@@ -189,25 +215,15 @@ def run(config: TransferConfig | None = None, run_dir: str | os.PathLike | None 
     return summary
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The command line of :func:`main` (the fields of :class:`TransferConfig` that matter)."""
-    p = argparse.ArgumentParser(prog="option_critic", description=__doc__.split("\n\n")[0],
-                                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    d = TransferConfig()
-    p.add_argument("--variants", nargs="+", default=list(d.variants), choices=VARIANTS)
-    p.add_argument("--seeds", type=int, default=d.seeds, help="seeds per variant")
-    p.add_argument("--seed", type=int, default=d.seed, help="first seed")
-    p.add_argument("--episodes", type=int, default=d.episodes, help="episodes before (and after) the goal moves")
-    p.add_argument("--smooth", type=int, default=d.smooth, help="moving-average width of the plotted curves")
-    p.add_argument("--run-dir", default=None, help="run folder (default runs/option-critic-<time>); an existing one resumes")
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
-    return p
+@dataclass
+class TransferCommand(Command[TransferConfig]):
+    """``skillworks option-critic``: the config's flags, ``--out``, ``--quiet``."""
 
 
-def main(argv: list[str] | None = None) -> dict:
-    """Parse ``argv``, :func:`run`, print the summary; returns the summary dictionary."""
-    return run_from_args(TransferConfig, run, build_parser().parse_args(argv))
+def main(argv: list[str] | None = None) -> int:
+    """``skillworks option-critic ...``."""
+    return experiment_main("option-critic", TransferCommand, run, argv, doc_summary(__doc__))
 
 
 if __name__ == "__main__":
-    main()
+    raise SystemExit(main())
