@@ -29,7 +29,7 @@ import tyro
 
 from .runs import RunFolderError, default_run_dir
 
-__all__ = ["UsageError", "Command", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
+__all__ = ["UsageError", "Command", "check_ranges", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
            "doc_summary"]
 
 T = TypeVar("T")
@@ -51,6 +51,25 @@ class Command(Generic[T]):
     """Run folder (default runs/<command>-<time>); an existing one resumes the run it holds."""
     quiet: bool = False
     """No progress bars."""
+
+
+def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = (),
+                 probabilities: tuple[str, ...] = (), discounts: tuple[str, ...] = ()) -> None:
+    """The range checks every experiment config makes in ``__post_init__``: a ``ValueError`` naming the
+    first field that is not ``≥ 1`` (``positive``), ``≥ 0`` (``non_negative``), in ``[0, 1]``
+    (``probabilities``) or in ``(0, 1]`` (``discounts``)."""
+    for name in positive:
+        if getattr(config, name) < 1:
+            raise ValueError(f"{name} must be positive, got {getattr(config, name)}")
+    for name in non_negative:
+        if getattr(config, name) < 0:
+            raise ValueError(f"{name} must be ≥ 0, got {getattr(config, name)}")
+    for name in probabilities:
+        if not 0.0 <= getattr(config, name) <= 1.0:
+            raise ValueError(f"{name} is a probability in [0, 1], got {getattr(config, name)}")
+    for name in discounts:
+        if not 0.0 < getattr(config, name) <= 1.0:
+            raise ValueError(f"{name} must be in (0, 1], got {getattr(config, name)}")
 
 
 def version_line() -> str:

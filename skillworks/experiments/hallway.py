@@ -48,7 +48,7 @@ from options.models import (
 from worlds.grid import GridWorld
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
-from ..commands import Command, doc_summary, experiment_main
+from ..commands import Command, check_ranges, doc_summary, experiment_main
 from ..plots import plot_curves, summary_table
 from ..runs import CsvLog, RunFolder, default_run_dir
 
@@ -103,15 +103,8 @@ class HallwayConfig:
                 raise ValueError(f"unknown option set {o!r}; choose from {list(OPTION_SETS)}")
         if self.learner not in LEARNERS:
             raise ValueError(f"unknown learner {self.learner!r}; choose from {list(LEARNERS)}")
-        for name in ("seeds", "episodes", "workers", "max_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0.0 <= self.slip <= 1.0:
-            raise ValueError(f"slip is a probability in [0, 1], got {self.slip}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon is a probability in [0, 1], got {self.epsilon}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
+        check_ranges(self, positive=("seeds", "episodes", "workers", "max_steps"), probabilities=("slip", "epsilon"),
+                     discounts=("gamma",))
         if not (self.alpha > 0 and self.pg_alpha > 0):
             raise ValueError(f"step sizes must be positive, got alpha={self.alpha}, pg_alpha={self.pg_alpha}")
 

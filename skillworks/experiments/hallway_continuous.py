@@ -53,7 +53,7 @@ from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
-from ..commands import Command, doc_summary, experiment_main
+from ..commands import Command, check_ranges, doc_summary, experiment_main
 from ..plots import plot_curves, summary_table
 from ..runs import RunFolder, default_run_dir
 from .hallway_skills import train_skills
@@ -120,16 +120,9 @@ class ContinuousConfig:
         for name in self.learners:
             if name not in LEARNERS:
                 raise ValueError(f"unknown learner {name!r}; choose from {list(LEARNERS)}")
-        for name in ("seeds", "episodes", "eval_episodes", "time_limit", "es_popsize", "train_starts",
-                     "heldout_starts", "max_episode_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.es_generations < 0:
-            raise ValueError(f"es_generations must be ≥ 0, got {self.es_generations}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon is a probability in [0, 1], got {self.epsilon}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
+        check_ranges(self, positive=("seeds", "episodes", "eval_episodes", "time_limit", "es_popsize",
+                                     "train_starts", "heldout_starts", "max_episode_steps"),
+                     non_negative=("es_generations",), probabilities=("epsilon",), discounts=("gamma",))
         if self.train and self.skills_from is not None:
             raise ValueError("--train writes the skills into the run folder; it takes no --skills-from")
 

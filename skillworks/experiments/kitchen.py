@@ -63,7 +63,7 @@ from skills.kitchen import SKILL_SETS, KitchenSkill, load_skills, make_skill, tr
 from skills.optimizers import CEM, maximize
 from worlds.kitchen import KitchenEnv
 
-from ..commands import Command, doc_summary, experiment_main
+from ..commands import Command, check_ranges, doc_summary, experiment_main
 from ..plots import plot_curves
 from ..runs import CsvLog, RunFolder, default_run_dir
 
@@ -250,16 +250,9 @@ class KitchenConfig:
             self.max_episode_steps = EPISODE_STEPS[self.mode]
         if self.learner not in LEARNERS:
             raise ValueError(f"unknown learner {self.learner!r}; choose from {list(LEARNERS)}")
-        for name in ("n_blocks", "seeds", "episodes", "eval_every", "eval_episodes", "max_episode_steps",
-                     "es_popsize", "train_starts", "heldout_starts", "gif_size"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if self.es_generations < 0:
-            raise ValueError(f"es_generations must be ≥ 0, got {self.es_generations}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon is a probability in [0, 1], got {self.epsilon}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
+        check_ranges(self, positive=("n_blocks", "seeds", "episodes", "eval_every", "eval_episodes",
+                                     "max_episode_steps", "es_popsize", "train_starts", "heldout_starts", "gif_size"),
+                     non_negative=("es_generations",), probabilities=("epsilon",), discounts=("gamma",))
         if self.train and self.skills_from is not None:
             raise ValueError("--train writes the skills into the run folder; it takes no --skills-from")
 

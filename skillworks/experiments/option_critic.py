@@ -42,7 +42,7 @@ from worlds.grid import GridWorld
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2
 
-from ..commands import Command, doc_summary, experiment_main
+from ..commands import Command, check_ranges, doc_summary, experiment_main
 
 __all__ = ["transfer_goals", "transfer_goal", "TransferRun", "four_rooms_transfer", "VARIANTS",
            "TransferConfig", "run_seed", "smooth", "run", "build_parser", "main"]
@@ -124,16 +124,10 @@ class TransferConfig:
         for v in self.variants:
             if v not in VARIANTS:
                 raise ValueError(f"unknown variant {v!r}; choose from {list(VARIANTS)}")
-        for name in ("seeds", "episodes", "max_steps", "smooth"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
+        check_ranges(self, positive=("seeds", "episodes", "max_steps", "smooth"), probabilities=("sarsa_epsilon",),
+                     discounts=("gamma", "sarsa_alpha"))
         if self.episodes < 100:
             raise ValueError(f"episodes must be at least 100 (the summary averages the last 100), got {self.episodes}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must lie in (0, 1], got {self.gamma}")
-        if not 0.0 < self.sarsa_alpha <= 1.0 or not 0.0 <= self.sarsa_epsilon <= 1.0:
-            raise ValueError(f"sarsa_alpha must lie in (0, 1] and sarsa_epsilon in [0, 1], got "
-                             f"{self.sarsa_alpha}, {self.sarsa_epsilon}")
 
 
 def run_seed(config: TransferConfig, variant: str, seed: int) -> list[int]:

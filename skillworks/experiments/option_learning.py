@@ -55,7 +55,7 @@ from options.models import TabularMDP, iterations_to_accuracy, option_models, pr
 from worlds.grid import GridWorld, slip_model
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
-from ..commands import Command, doc_summary, experiment_main
+from ..commands import Command, check_ranges, doc_summary, experiment_main
 from ..plots import plot_curves, summary_table
 from ..runs import RunFolder, default_run_dir
 
@@ -99,15 +99,8 @@ class OptionLearningConfig:
         for g in (self.intra_goal, self.discovery_goal):
             if g not in GOALS:
                 raise ValueError(f"unknown goal {g!r}; choose from {sorted(GOALS)}")
-        for name in ("seeds", "intra_steps", "eval_every", "episodes", "max_steps"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be positive, got {getattr(self, name)}")
-        if not 0.0 <= self.slip <= 1.0:
-            raise ValueError(f"slip is a probability in [0, 1], got {self.slip}")
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon is a probability in [0, 1], got {self.epsilon}")
-        if not 0.0 < self.gamma <= 1.0:
-            raise ValueError(f"gamma must be in (0, 1], got {self.gamma}")
+        check_ranges(self, positive=("seeds", "intra_steps", "eval_every", "episodes", "max_steps"),
+                     probabilities=("slip", "epsilon"), discounts=("gamma",))
 
 
 def exact_option_values(goal: str = "G1", slip: float = 1 / 3, gamma: float = 0.9):
