@@ -343,6 +343,12 @@ class IntraOptionQLearning(_IntraBase, OptionLearner):
         s = self._state(obs)
         return greedy(self.q[s], self.tables.init[s] if mask is None else mask), None
 
+    def check_env(self, env: Any) -> None:
+        """The env's options must be the learner's (its tables hold their policies and terminations)."""
+        mine, theirs = [o.name for o in self.options], [o.name for o in env.options]
+        if mine != theirs:
+            raise ValueError(f"the env's options {theirs} are not the learner's {mine}")
+
     def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
         """Learn from every primitive step of the option just executed, then choose the next option."""
         self.update_trace(trace)

@@ -113,10 +113,14 @@ class OptionLearner(Learner):
     def begin_episode(self) -> None:
         """Called before every episode of :meth:`learn`."""
 
+    def check_env(self, env: OptionsEnv) -> None:
+        """Raise if ``env`` does not fit the learner (beyond its number of options); called by :meth:`learn`."""
+
     def learn(self, env: OptionsEnv, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> OptionLearner:
         """Learn on ``env`` until the budget is spent or ``callback`` returns ``False`` (:mod:`options.protocol`)."""
         env = check_options_env(env, self.n_options, type(self).__name__)
+        self.check_env(env)
         budget = Budget(total_steps, total_episodes)
         bar = budget.progress_bar(progress_bar, type(self).__name__)
         try:

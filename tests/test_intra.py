@@ -254,6 +254,8 @@ def test_learn_executes_options_and_learns_about_every_consistent_one():
     models = option_models(mdp, options, GAMMA)
     V, _ = smdp_value_iteration(models, mdp.terminal, tol=1e-14)
     Q = models.q_values(V)
+    with pytest.raises(ValueError, match="are not the learner's"):
+        learner.learn(OptionsEnv(GridWorld(start=None), options[::-1], GAMMA), total_episodes=1)
     learnt = learner.counts >= 100               # deterministic moves, α = 1/2: well-visited entries are exact
     assert learnt.sum() >= 50
     np.testing.assert_allclose(learner.q[learnt], Q[learnt], atol=1e-9)
