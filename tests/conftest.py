@@ -16,6 +16,15 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import gymnasium as gym
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, settings
+
+# Property tests: "ci" (the default) keeps the suite within CI's time; run the long search with
+# ``python -m pytest --hypothesis-profile=thorough``.  Both are derandomised: same examples every run.
+settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.register_profile("thorough", max_examples=2000, deadline=None, derandomize=True,
+                          suppress_health_check=[HealthCheck.too_slow])
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
 
 from worlds.layout import MOVES, Layout
 from options.models import TabularMDP
