@@ -21,8 +21,9 @@ force       applied force ``max_force · a``
 ==========  =====================================================================
 
 A command with ``‖a‖ > 1`` (a corner of the box) is scaled onto the unit disk —
-the one documented clip.  An action of the wrong shape, with NaN/inf, or
-outside ``[-1, 1]`` raises :class:`ValueError` naming the problem.
+the one documented clip.  An action of the wrong shape, with NaN/inf, outside
+``[-1, 1]``, or not of real numbers (strings, complex, bools) raises
+:class:`ValueError` naming the problem.
 
 Observation space
 -----------------
@@ -49,7 +50,13 @@ and ``max_force = accel·mass`` (``accel = 20`` units/s²).  Force drive: the
 control body rests, so the joint is Coulomb friction ``friction·mass``
 (``friction = 2``), and the force ``max_force·a`` (``max_force = 10``) acts every
 substep.  The disk's ``velocity_func`` caps its speed at ``max_speed`` (2 units/s);
-``max_speed·dt/substeps ≤ 0.5·(radius + 1/2)`` is checked, so it cannot tunnel.
+with ``h = dt/substeps`` the containment rules ``max_speed·h ≤ 0.5·(radius + 1/2)``
+(no tunnelling), ``max_speed·h + 2·slop ≤ radius/2`` (the penetration bound
+:func:`~worlds.physics.penetration_tolerance` is at most half the radius, so the
+centre never enters a wall cell) and ``accel·h ≤ 4·max_speed`` (``friction·h`` in the
+force drive) are checked at construction; a :class:`~worlds.physics.PhysicsError`
+(a ``ValueError``) names the rule, the value and the allowed range.  Within them the
+disk sinks at most ``max_speed·h + 2·slop`` (``slop = 0.002``) into a wall.
 Contacts are inelastic and frictionless against walls.  See :mod:`worlds.physics`.
 
 Rewards
@@ -66,8 +73,8 @@ goal can be reached; the disk placed uniformly within ``±(0.49 − radius)`` of
 centre (inside the cell), at rest.  A cell (tuple,
 letter or index) starts at its centre.  ``reset(options={"start": ..., "goal": ...})``
 overrides both for one episode; ``options={"position": (x, y), "velocity": (vx, vy)}``
-starts the disk at any point clear of the walls (a ``ValueError`` otherwise), moving
-at a speed ≤ ``max_speed``.  Reset rebuilds the space, so a seed gives
+starts the disk at any on-map point of a free cell clear of the walls (a ``ValueError``
+naming the value otherwise), moving at a speed ≤ ``max_speed``.  Reset rebuilds the space, so a seed gives
 identical trajectories.
 
 Episode end
@@ -83,7 +90,9 @@ or G1 = (7, 9) for the four rooms), ``start``, ``action_type``, ``reward``,
 ``max_speed`` (2.0), ``radius`` (0.25), ``max_force`` (10, force drive), ``accel``
 (20, velocity drive), ``friction`` (2, force drive), ``observe_goal`` (True),
 ``render_mode`` (``"rgb_array"`` or ``"human"``), ``render_size`` (256).  Invalid
-values raise a ``ValueError`` naming the parameter (a ``LayoutError`` for cells).
+values (including non-real types such as ``"2.0"``) raise a ``ValueError`` naming the
+parameter (a ``LayoutError`` for cells, a ``PhysicsError`` for the containment rules);
+``radius`` must lie in (0.008, 0.5) and ``render_size`` be an integer ≥ 16.
 
 Rendering
 ---------
@@ -95,6 +104,10 @@ points) and a label (e.g. the active option's name) on later frames.
 Version history
 ---------------
 * v0: initial version.
+* v0 (hardened): the containment rules ``max_speed·h + 2·slop ≤ radius/2`` and
+  ``accel·h ≤ 4·max_speed`` (``friction·h`` in the force drive) are checked besides the
+  tunnelling rule; actions of strings/complex/bools, non-real parameters and reset
+  positions off the map or in a wall cell raise ``ValueError``.
 """
 
 from __future__ import annotations
@@ -157,7 +170,7 @@ class FourRoomsEnv(physics.DiskWorld):
         )
         self.observe_goal = bool(observe_goal)
         self._default_goal = self._resolve_goal(goal)
-        self._default_start = None if start is None else layout.cell(start)
+        self._default_start = None if start is None else self._layout_cell("start", start)
         self._free = physics.free_mask(layout)
         self._top = layout.height - 1
         self._dense = self.reward_type == "dense"
@@ -183,7 +196,7 @@ class FourRoomsEnv(physics.DiskWorld):
             if self.layout is FOUR_ROOMS:
                 return G1
             raise ValueError("goal is required: the layout names no 'G' cell")
-        return self.layout.cell(goal)
+        return self._layout_cell("goal", goal)
 
     def _set_goal(self, goal: Cell) -> None:
         self._goal = goal
@@ -194,10 +207,24 @@ class FourRoomsEnv(physics.DiskWorld):
     def _build(self, position: Sequence[float]) -> None:
         self._add_agent(self._new_space(), position)
 
+    @staticmethod
+    def _pair(name: str, value: Any) -> tuple[float, float]:
+        """``value`` as two finite reals (a ``ValueError`` naming ``name`` otherwise)."""
+        try:
+            a, b = value
+        except (TypeError, ValueError):
+            raise ValueError(f"reset {name} must be a pair (x, y) of real numbers, got {value!r}") from None
+        return (physics.check_real(f"reset {name}[0]", a), physics.check_real(f"reset {name}[1]", b))
+
     def _check_position(self, position: Sequence[float]) -> tuple[float, float]:
-        x, y = (float(v) for v in position)
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"reset position must be finite, got {(x, y)}")
+        """A free, on-map position whose disk touches no wall (else ``ValueError`` naming the value and the range)."""
+        x, y = self._pair("position", position)
+        W, H = self.layout.width, self.layout.height
+        if not (0.0 <= x <= W and 0.0 <= y <= H):
+            raise ValueError(f"reset position {(x, y)} is off the map: x must lie in [0, {W}] and y in [0, {H}]")
+        r, c = self.cell_of((x, y))
+        if not (0 <= r < H and 0 <= c < W and self._free[r, c]):
+            raise ValueError(f"reset position {(x, y)} lies in the wall cell {(r, c)}")
         depth = physics.disk_rect_penetration(np.array([[x, y]]), self.radius, self.wall_rects)[0]
         if depth > 0:
             raise ValueError(f"reset position {(x, y)} puts the disk {depth:.3g} units into a wall")
@@ -206,8 +233,8 @@ class FourRoomsEnv(physics.DiskWorld):
     def _check_velocity(self, velocity: Sequence[float] | None) -> tuple[float, float] | None:
         if velocity is None:
             return None
-        vx, vy = (float(v) for v in velocity)
-        if not (math.isfinite(vx) and math.isfinite(vy)) or math.hypot(vx, vy) > self.max_speed:
+        vx, vy = self._pair("velocity", velocity)
+        if math.hypot(vx, vy) > self.max_speed:
             raise ValueError(f"reset velocity must be finite with speed ≤ max_speed = {self.max_speed}, got {(vx, vy)}")
         return (vx, vy)
 
@@ -218,25 +245,27 @@ class FourRoomsEnv(physics.DiskWorld):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, dict):
+            raise ValueError(f"reset options must be a dict, got {options!r}")
         options = dict(options or {})
         unknown = set(options) - {"start", "goal", "position", "velocity"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}: use 'start', 'goal', 'position', 'velocity'")
-        goal = self.layout.cell(options["goal"]) if options.get("goal") is not None else self._default_goal
+        goal = self._layout_cell("goal", options["goal"]) if options.get("goal") is not None else self._default_goal
         if goal != self._goal:
             self._set_goal(goal)
         start = options.get("start", self._default_start)
         if options.get("position") is not None:
             position = self._check_position(options["position"])
         elif start is not None:
-            start = self.layout.cell(start)
+            start = self._layout_cell("start", start)
             position = self.cell_center(start)
         else:
             cells = self._start_cells
             if not cells:
                 raise ValueError(f"no free cell other than the goal {goal} to start from")
             cell = cells[int(self.np_random.integers(len(cells)))]
-            jitter = self.np_random.uniform(-1.0, 1.0, size=2) * (0.5 - self.radius - 0.01)
+            jitter = self.np_random.uniform(-1.0, 1.0, size=2) * max(0.0, 0.5 - self.radius - 0.01)
             cx, cy = self.cell_center(cell)
             position = (cx + float(jitter[0]), cy + float(jitter[1]))
         velocity = self._check_velocity(options.get("velocity"))

@@ -26,7 +26,8 @@ idx  action
 ===  ========================================================================
 
 ``‖a[0:2]‖ > 1`` is scaled onto the unit disk (the one documented clip); wrong
-shape, NaN/inf or values outside ``[-1, 1]`` raise :class:`ValueError`.
+shape, NaN/inf, values outside ``[-1, 1]`` or values that are not real numbers
+(strings, complex, bools) raise :class:`ValueError`.
 
 Observation space
 -----------------
@@ -54,7 +55,19 @@ the static body, so a pushed block stops when the push stops.  A block at rest
 for 0.5 s sleeps (pymunk skips it until something awake touches it), so resting
 blocks cost nothing; the agent never sleeps.  Contacts are inelastic;
 block–wall and block–block friction coefficient 0.25, agent contacts
-frictionless.
+frictionless.  The grip joints' force is ``4·accel·min(1, block_mass)`` (the agent's
+mass is 1), so a light held block is never accelerated harder than one of the
+agent's mass.
+
+Containment: the agent obeys the rules of :mod:`worlds.four_rooms` (checked at
+construction) and sinks at most ``penetration_tolerance(max_speed, h)`` into a wall
+(``h = dt/substeps``); blocks sink at most
+``block_penetration_tolerance(max_speed, h) = 2·max_speed·h + 2·slop``, which must
+be ≤ a quarter of ``block_size`` (so a block's centre never reaches a wall);
+``block_mass`` must lie in ``MASS_RANGE = [0.01, 100]`` and
+``floor_friction·h ≤ 8·max_speed``.  A broken rule raises
+:class:`~worlds.physics.PhysicsError` (a ``ValueError``) naming the parameter, its
+value and the allowed range.
 
 Rewards
 -------
@@ -68,10 +81,12 @@ Starting state
 --------------
 The agent starts in the layout's ``S`` cell (else a random free cell) at rest;
 blocks start at rest in distinct random free cells outside every target region
-and away from the agent's cell, centred with a jitter of ±0.05 and a uniformly
-random angle (a block of side ≤ 0.7 fits its cell at any angle).
-``start``/``block_cells`` (or ``reset(options={"start": ..., "blocks": [...]})``)
-fix them.  Reset rebuilds the space, so a seed gives identical trajectories.
+and away from the agent's cell, centred with a jitter of ±0.05 (less for blocks
+above side 0.6, so that the block lies inside its own cell) and a uniformly random
+angle (a block of side ≤ 0.7 fits its cell at any angle): agent, blocks and walls
+never overlap at reset.  ``start``/``block_cells`` (or
+``reset(options={"start": ..., "blocks": [...]})``) fix them; a start cell that is
+one of the block cells is refused with a ``ValueError`` (never resampled).  Reset rebuilds the space, so a seed gives identical trajectories.
 
 Episode end
 -----------
@@ -87,7 +102,11 @@ one per block), ``block_mass`` (1.0, or one per block), ``targets`` (region name
 (False), ``grasp_margin`` (0.05), ``start``, ``block_cells``, ``action_type``,
 ``reward``, ``shaping`` (1.0), ``floor_friction`` (2.0), ``max_episode_steps``,
 ``substeps`` (10), ``dt`` (0.1), ``max_speed`` (2.0), ``radius`` (0.25),
-``observe_targets`` (True), ``render_mode``, ``render_size`` (256).
+``max_force`` (10), ``accel`` (20), ``friction`` (2), ``observe_targets`` (True),
+``render_mode``, ``render_size`` (256).  Ranges: ``block_size`` in
+``[4·block_penetration_tolerance, 0.7]``, ``block_mass`` in ``[0.01, 100]``,
+``grasp_margin`` in ``(0, 0.5]``, the disk's parameters as in :mod:`worlds.four_rooms`;
+invalid values (non-real types included) raise a ``ValueError`` naming the parameter.
 
 Rendering
 ---------
@@ -98,6 +117,10 @@ holds a block; ``set_overlay(path=..., text=...)``; ``"human"`` via pygame.
 Version history
 ---------------
 * v0: initial version.
+* v0 (hardened): the containment rules (disk as in the four rooms; block size, mass and
+  floor-friction bounds) are checked; the grip force is scaled to light blocks; the reset
+  jitter keeps large blocks inside their cells and a start on a block cell is refused;
+  non-real actions and parameters raise ``ValueError``.
 """
 
 from __future__ import annotations
@@ -143,8 +166,18 @@ def obs_layout(n_blocks: int, gripper: bool) -> tuple[int, int]:
     return b0, b0 + 4 * n_blocks
 
 
+MASS_RANGE = (0.01, 100.0)
+"""Allowed block masses, relative to the agent's mass 1 (the range the containment tests cover)."""
+
+
 def _per_block(name: str, value: float | Sequence[float], n: int) -> list[float]:
-    values = [float(value)] * n if np.isscalar(value) else [float(v) for v in value]
+    if np.isscalar(value):
+        values = [physics.check_real(name, value)] * n
+    else:
+        try:
+            values = [physics.check_real(f"{name}[{i}]", v) for i, v in enumerate(value)]
+        except TypeError:
+            raise ValueError(f"{name} must be a number or one number per block, got {value!r}") from None
     if len(values) != n:
         raise ValueError(f"{name} needs one value per block ({n}), got {len(values)}")
     for v in values:
@@ -190,18 +223,39 @@ class KitchenEnv(physics.DiskWorld):
             layout, action_type, reward, shaping, max_episode_steps, substeps, dt, max_speed, radius,
             max_force, accel, friction, render_mode, render_size,
         )
-        if isinstance(n_blocks, bool) or int(n_blocks) != n_blocks or n_blocks < 1:
+        if isinstance(n_blocks, (bool, np.bool_)) or not isinstance(n_blocks, (int, np.integer)) or n_blocks < 1:
             raise ValueError(f"n_blocks must be a positive integer, got {n_blocks!r}")
         for name, value in (("floor_friction", floor_friction), ("grasp_margin", grasp_margin)):
-            if not (math.isfinite(value) and value > 0):
+            if not physics.check_real(name, value) > 0:
                 raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+        if grasp_margin > 0.5:
+            raise ValueError(f"grasp_margin must lie in (0, 0.5], got {grasp_margin!r}")
+        h = self.dt / self.substeps
+        # floor friction is a joint to rest: like the drive joint it may change a block's speed by ≤ 4·(2·max_speed) a substep
+        physics.check_joint_accel("floor_friction", float(floor_friction), 2.0 * self.max_speed, h)
         n = int(n_blocks)
         self.block_sizes = _per_block("block_size", block_size, n)
         self.block_masses = _per_block("block_mass", block_mass, n)
         self._half = np.asarray(self.block_sizes) / 2
+        # containment of blocks: the documented block penetration 2·max_speed·h + 2·slop is at most a quarter
+        # of the side (half the half side), so a block's centre never reaches a wall box
+        min_size = 4.0 * physics.block_penetration_tolerance(self.max_speed, h)
         for s in self.block_sizes:
             if s > 0.7:
                 raise ValueError(f"block_size must be ≤ 0.7 so a block fits a one-cell gap at any angle, got {s}")
+            if s < min_size:
+                raise physics.PhysicsError(
+                    f"block_size = {s} is below 4·block_penetration_tolerance(max_speed, dt/substeps) = {min_size:.4g} "
+                    f"(max_speed = {self.max_speed}, substep {h:.4g}): allowed [{min_size:.4g}, 0.7]; "
+                    "raise block_size or substeps, or lower max_speed"
+                )
+        lo, hi = MASS_RANGE
+        for m in self.block_masses:
+            if not lo <= m <= hi:
+                raise physics.PhysicsError(
+                    f"block_mass = {m} is outside [{lo}, {hi}] (relative to the agent's mass 1): the contact solver "
+                    "cannot contain blocks much lighter or heavier than the agent"
+                )
 
         # target regions
         if not targets:
@@ -244,7 +298,7 @@ class KitchenEnv(physics.DiskWorld):
 
         if start is None and "S" in layout.named:
             start = "S"
-        self._default_start = None if start is None else layout.cell(start)
+        self._default_start = None if start is None else self._layout_cell("start", start)
         self._default_blocks = None if block_cells is None else self._check_block_cells(block_cells, self._default_start)
 
         v = 2.0 * self.max_speed
@@ -288,7 +342,9 @@ class KitchenEnv(physics.DiskWorld):
 
     # ------------------------------------------------------------ setup
     def _check_block_cells(self, block_cells: Sequence[Cell], start: Cell | None) -> list[Cell]:
-        cells = [self.layout.cell(c) for c in block_cells]
+        if isinstance(block_cells, (str, bytes)) or not isinstance(block_cells, Sequence):
+            raise ValueError(f"block_cells must be a sequence of one cell per block, got {block_cells!r}")
+        cells = [self._layout_cell(f"block cell {i}", c) for i, c in enumerate(block_cells)]
         if len(cells) != self.n_blocks:
             raise ValueError(f"block_cells needs one cell per block ({self.n_blocks}), got {len(cells)}")
         if len(set(cells)) != len(cells):
@@ -312,16 +368,20 @@ class KitchenEnv(physics.DiskWorld):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ValueError(f"reset options must be a dict, got {options!r}")
         options = dict(options or {})
         unknown = set(options) - {"start", "blocks"}
         if unknown:
             raise ValueError(f"unknown reset options {sorted(unknown)}: use 'start' and/or 'blocks'")
         rng = self.np_random
-        start = self.layout.cell(options["start"]) if options.get("start") is not None else self._default_start
+        start = self._layout_cell("start", options["start"]) if options.get("start") is not None else self._default_start
         if options.get("blocks") is not None:
             cells = self._check_block_cells(options["blocks"], start)
         else:
             cells = self._default_blocks
+            if cells is not None and start in cells:  # refused, not resampled: the caller asked for both
+                raise ValueError(f"reset start {start} is one of the block cells {cells}")
         if start is None:
             pool = [c for c in self.layout.cells if cells is None or c not in cells]
             start = pool[int(rng.integers(len(pool)))]
@@ -332,9 +392,11 @@ class KitchenEnv(physics.DiskWorld):
                 raise ValueError(f"only {len(pool)} free cells away from the agent and the targets for {self.n_blocks} blocks")
             cells = [pool[i] for i in rng.choice(len(pool), size=self.n_blocks, replace=False)]
         poses = []
-        for c in cells:
+        for c, size in zip(cells, self.block_sizes):
+            # the jitter keeps the block (at any angle) inside its own cell: agent and blocks never overlap at reset
+            j = min(0.05, max(0.0, (0.5 - size / math.sqrt(2)) / math.sqrt(2) - 1e-6))
             x, y = self.cell_center(c)
-            jx, jy = rng.uniform(-0.05, 0.05, size=2)
+            jx, jy = rng.uniform(-j, j, size=2)
             poses.append((x + float(jx), y + float(jy), float(rng.uniform(0, 2 * math.pi))))
         self._build(self.cell_center(start), poses)
         self._steps = 0
@@ -357,8 +419,11 @@ class KitchenEnv(physics.DiskWorld):
         agent, block = self.agent.body, self.blocks[i]
         pin = pymunk.PivotJoint(agent, block.body, agent.position)
         gear = pymunk.GearJoint(agent, block.body, block.body.angle - agent.angle, 1.0)
+        # the grip's force is scaled to the lighter of agent and block, so it never accelerates a light block
+        # harder than a block of the agent's mass (which would squeeze it through walls)
+        grip = 4.0 * self.agent.joint.max_force * min(1.0, self.block_masses[i] / self.agent.mass)
         for j in (pin, gear):
-            j.max_force = 4.0 * self.agent.joint.max_force
+            j.max_force = grip
             j.max_bias = self.max_speed
         self.space.add(pin, gear)
         block.set_floor_friction(False, *self._friction_limits[i])

@@ -27,7 +27,7 @@ speed limit in an episode, so every observation lies inside the space).
 ``Box(-2, 2, (2,), float64)``: the force ``(F_x, F_y)``.  Forces outside the box are
 accepted and clipped componentwise to ±2 *by the dynamics* — this clipping is part of
 the lecture's task (its policies output unbounded forces).  A non-finite or
-wrongly shaped action raises ``ValueError``.
+wrongly shaped action, or one not of real numbers (strings, complex, bools), raises ``ValueError``.
 
 ## Dynamics
 
@@ -56,7 +56,8 @@ Never terminates; truncated after ``max_steps`` (default 200) steps.
 ## Arguments
 
 ``gymnasium.make("worlds/Particle-v0", max_steps=200, reset_mode="origin",
-target=(2, 2), render_mode=None)``.  ``render_mode="rgb_array"`` draws a
+target=(2, 2), render_mode=None)``: ``max_steps`` an integer ≥ 1, ``target`` two
+finite reals; anything else raises ``ValueError`` naming the parameter.  ``render_mode="rgb_array"`` draws a
 256×256 frame (target cross and particle); ``"human"`` shows the frames in a
 pygame window (the ``human`` extra).
 
@@ -66,6 +67,8 @@ at least −57.615 (within 5 %) counts as solved.
 ## Version history
 
 * v0: initial version (the micro-data policy-search lecture's particle).
+* v0 (hardened): constructor parameters (``max_steps``, ``target``: finite reals) and
+  non-real actions (strings, complex, bools) raise ``ValueError``; dynamics unchanged.
 """
 
 from __future__ import annotations
@@ -90,7 +93,13 @@ UNIFORM_RESET = np.array([2.0, 2.0, 0.5, 0.0])
 
 
 def _check_forces(forces: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
-    forces = np.asarray(forces, dtype=float)
+    try:
+        forces = np.asarray(forces)
+    except (TypeError, ValueError) as err:
+        raise ValueError(f"particle action must be a real array of shape {shape}, got {forces!r}") from err
+    if forces.dtype.kind not in "iuf":  # strings, complex, bools and objects are refused, not converted
+        raise ValueError(f"particle action must be a real array of shape {shape}, got {forces!r} (dtype {forces.dtype})")
+    forces = forces.astype(float)
     if forces.shape != shape:
         raise ValueError(f"particle action must have shape {shape}, got {forces.shape}")
     if not np.all(np.isfinite(forces)):
@@ -164,15 +173,19 @@ class ParticleEnv(FrameRendering, gym.Env):
                  render_mode: str | None = None):
         if reset_mode not in ("origin", "uniform"):
             raise ValueError(f"reset_mode must be 'origin' or 'uniform', got {reset_mode!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be ≥ 1, got {max_steps}")
+        if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"max_steps must be an integer ≥ 1, got {max_steps!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.max_steps = int(max_steps)
         self.reset_mode = reset_mode
-        self.target = np.asarray(target, dtype=float)
-        if self.target.shape != (2,):
-            raise ValueError(f"target must be a 2-D point, got {target!r}")
+        try:
+            t = np.asarray(target)
+        except (TypeError, ValueError):
+            t = np.asarray(None)
+        if t.shape != (2,) or t.dtype.kind not in "iuf" or not np.all(np.isfinite(t)):
+            raise ValueError(f"target must be a 2-D point of finite real numbers, got {target!r}")
+        self.target = t.astype(float)
         self.render_mode = render_mode
         pos_limit = 2.0 + MAX_SPEED * DT * SUBSTEPS * self.max_steps
         high = np.array([pos_limit, pos_limit, MAX_SPEED, MAX_SPEED])

@@ -50,12 +50,15 @@ Never terminates; truncated after ``max_steps`` (default 100) steps.
 ## Arguments
 
 ``gymnasium.make("worlds/Pendulum-v0", max_steps=100, reset_mode="rest", damping=0.0,
-render_mode=None)``; ``render_mode="rgb_array"`` draws a 256×256 frame,
+render_mode=None)`` (``max_steps`` an integer ≥ 1, ``damping`` a finite real ≥ 0; anything
+else raises ``ValueError`` naming the parameter); ``render_mode="rgb_array"`` draws a 256×256 frame,
 ``"human"`` shows the frames in a pygame window (the ``human`` extra).
 
 ## Version history
 
 * v0: initial version (the policy-gradient lecture's pendulum).
+* v0 (hardened): non-integer ``max_steps`` and non-real ``damping`` (strings, complex,
+  bools) raise ``ValueError``; dynamics unchanged.
 """
 
 from __future__ import annotations
@@ -93,10 +96,11 @@ class PendulumEnv(FrameRendering, gym.Env):
                  render_mode: str | None = None):
         if reset_mode not in ("rest", "uniform"):
             raise ValueError(f"reset_mode must be 'rest' or 'uniform', got {reset_mode!r}")
-        if max_steps < 1:
-            raise ValueError(f"max_steps must be ≥ 1, got {max_steps}")
-        if not (damping >= 0 and math.isfinite(damping)):
-            raise ValueError(f"damping must be ≥ 0, got {damping}")
+        if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
+            raise ValueError(f"max_steps must be an integer ≥ 1, got {max_steps!r}")
+        if isinstance(damping, (bool, np.bool_)) or not isinstance(damping, (int, float, np.integer, np.floating)) \
+                or not (damping >= 0 and math.isfinite(damping)):
+            raise ValueError(f"damping must be a finite real number ≥ 0, got {damping!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.max_steps, self.reset_mode, self.damping = int(max_steps), reset_mode, float(damping)

@@ -13,10 +13,15 @@ What is built here (and why it does not leak through walls)
   kinematic control body with ``max_bias = 0`` (the joint corrects velocity
   only, never position) and a bounded ``max_force`` (bounded acceleration).
   The control is set once per env step; the inner loop is pure ``space.step``.
-  Its ``velocity_func`` caps the speed at ``vmax`` every substep, with
-  ``vmax·dt ≤ 0.5·(radius + WALL_THICKNESS/2)`` checked at construction, so a
-  substep never moves the disk by more than half of what separates its centre
-  from the far side of the thinnest wall.  (Pymunk applies joint and contact
+  Its ``velocity_func`` caps the speed at ``vmax`` every substep.  The
+  containment rules (:func:`check_containment`, checked at construction, each
+  error naming the parameter, its value and the bound) are
+  ``vmax·dt ≤ 0.5·(radius + WALL_THICKNESS/2)`` (a substep never moves the disk by
+  more than half of what separates its centre from the far side of the thinnest
+  wall), ``penetration_tolerance(vmax, dt) = vmax·dt + 2·slop ≤ radius/2`` (the
+  disk's centre stays outside every wall box, so seams between merged boxes
+  cannot catch it) and ``accel·dt ≤ 4·vmax`` (``JOINT_ACCEL_FACTOR``: the drive joint
+  cannot out-push the contact solver).  (Pymunk applies joint and contact
   impulses after ``velocity_func``, so the velocity read after a step may exceed
   ``vmax`` by a few percent when a block shoves the agent, and the next
   position update uses that velocity — still far inside the bound.)  The body
@@ -45,13 +50,14 @@ import pymunk
 
 from .geometry import (WALL_THICKNESS, Rect, box_corners, cell_center, cell_of, cells_of, disk_rect_penetration,
                        free_mask, hallway_of, polygon_rect_penetration, room_of, wall_rects)
-from .layout import Cell, Layout
+from .layout import Cell, Layout, LayoutError
 from .render import FrameRendering
 
 __all__ = [
     "AGENT_FRICTION", "BLOCK_FRICTION", "COLLISION_SLOP", "FAST", "IDLE_SPEED", "WALL_FRICTION", "WALL_THICKNESS",
     "Agent", "Block", "DiskWorld", "PhysicsError", "Rect", "add_block", "add_walls", "block_penetration_tolerance",
-    "body_poses", "box_corners", "cell_center", "cell_of", "cells_of", "check_action", "check_speed_bound",
+    "body_poses", "box_corners", "cell_center", "cell_of", "cells_of", "check_action", "check_containment",
+    "check_joint_accel", "check_real", "check_speed_bound", "JOINT_ACCEL_FACTOR",
     "disk_rect_penetration", "free_mask", "hallway_of", "make_space", "penetration_tolerance",
     "polygon_rect_penetration", "room_of", "wall_rects",
 ]
@@ -133,18 +139,70 @@ def make_space(iterations: int = 10, sleep_time: float | None = None) -> pymunk.
 
 
 def check_speed_bound(vmax: float, dt: float, radius: float) -> None:
-    """Raise :class:`PhysicsError` unless ``vmax·dt ≤ 0.5·(radius + WALL_THICKNESS/2)``."""
+    """Raise :class:`PhysicsError` unless the two speed rules of the disk hold (the message names the one broken).
+
+    * tunnelling: ``vmax·dt ≤ 0.5·(radius + WALL_THICKNESS/2)``;
+    * containment: ``penetration_tolerance(vmax, dt) = vmax·dt + 2·COLLISION_SLOP ≤ radius/2``, so the
+      documented penetration depth is at most half the radius and the centre never enters a wall box.
+    """
     limit = 0.5 * (radius + WALL_THICKNESS / 2)
-    if not vmax * dt <= limit:
+    if not vmax * dt <= limit * _REL:
         raise PhysicsError(
             f"max_speed·substep_dt = {vmax}·{dt:.4g} = {vmax * dt:.4g} exceeds 0.5·(radius + wall/2) = {limit:.4g}: "
             "lower max_speed or raise substeps"
         )
+    tol = penetration_tolerance(vmax, dt)
+    if not tol <= 0.5 * radius * _REL:
+        top = max(0.5 * radius - 2 * COLLISION_SLOP, 0.0) / dt
+        raise PhysicsError(
+            f"max_speed = {vmax} with substep_dt = {dt:.4g} and radius = {radius}: penetration bound "
+            f"max_speed·substep_dt + 2·slop = {tol:.4g} exceeds radius/2 = {0.5 * radius:.4g} "
+            f"(allowed max_speed ≤ {top:.4g} here): lower max_speed, raise substeps or raise radius"
+        )
+
+
+JOINT_ACCEL_FACTOR = 4.0
+"""A drive joint's acceleration (force per unit mass) may change the speed by at most this many ``vmax`` a substep."""
+
+_REL = 1.0 + 1e-9  # the rules accept their own bound despite float rounding (e.g. accel = factor·vmax/dt)
+
+
+def check_joint_accel(name: str, accel: float, vmax: float, dt: float) -> None:
+    """Raise :class:`PhysicsError` unless ``accel·dt ≤ JOINT_ACCEL_FACTOR·vmax``.
+
+    A drive joint much stiffer than that out-pushes the iterative contact solver and the disk sinks into a wall
+    past :func:`penetration_tolerance` (measured: 5·vmax stays inside the bound, 10·vmax does not).
+    """
+    top = JOINT_ACCEL_FACTOR * vmax
+    if not accel * dt <= top * _REL:
+        raise PhysicsError(
+            f"{name} = {accel} (per unit mass) with substep_dt = {dt:.4g}: {name}·substep_dt = {accel * dt:.4g} "
+            f"exceeds {JOINT_ACCEL_FACTOR:g}·max_speed = {top:.4g} (allowed {name} ≤ {top / dt:.4g}): "
+            f"lower {name} or raise substeps"
+        )
+
+
+def check_containment(vmax: float, dt: float, radius: float, drive_accel: float | None = None,
+                      drive_name: str = "accel") -> None:
+    """All containment rules of a disk of ``radius`` capped at ``vmax`` with substep ``dt`` (see the module docstring)."""
+    check_speed_bound(vmax, dt, radius)
+    if drive_accel is not None:
+        check_joint_accel(drive_name, drive_accel, vmax, dt)
+
+
+def check_real(name: str, value: Any) -> float:
+    """``value`` as a float if it is a finite real number (not a bool, string or complex), else :class:`PhysicsError`."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise PhysicsError(f"{name} must be a real number, got {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise PhysicsError(f"{name} must be finite, got {value!r}")
+    return value
 
 
 def _positive(name: str, value: float) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value > 0):
+    value = check_real(name, value)
+    if not value > 0:
         raise PhysicsError(f"{name} must be a finite number > 0, got {value!r}")
     return value
 
@@ -155,9 +213,14 @@ def check_action(action: Any, dim: int) -> list[float]:
         values = action.tolist()  # the common case, without a copy
     else:
         try:
-            a = np.asarray(action, dtype=np.float64)
+            a = np.asarray(action)
         except (TypeError, ValueError) as err:
             raise ValueError(f"action must be a numeric array of shape ({dim},), got {action!r}") from err
+        if a.dtype.kind not in "iuf":  # strings, complex, bools and objects are refused, not converted
+            raise ValueError(
+                f"action must be a numeric array of shape ({dim},) of real numbers, got {action!r} (dtype {a.dtype})"
+            )
+        a = a.astype(np.float64)
         if a.shape != (dim,):
             raise ValueError(f"action must have shape ({dim},), got shape {a.shape}")
         values = a.tolist()
@@ -228,10 +291,10 @@ class Agent:
         self.shape.elasticity = 0.0
         self.joint = pymunk.PivotJoint(self.control, self.body, (0.0, 0.0), (0.0, 0.0))
         self.joint.max_bias = 0.0
-        if drive == "velocity":
-            self.joint.max_force = self.mass * _positive("accel", accel)
-        else:
-            self.joint.max_force = self.mass * _positive("friction", friction)
+        joint_accel, joint_name = (accel, "accel") if drive == "velocity" else (friction, "friction")
+        joint_accel = _positive(joint_name, joint_accel)
+        check_joint_accel(joint_name, joint_accel, self.vmax, dt)
+        self.joint.max_force = self.mass * joint_accel
         self._accel = [0.0, 0.0]
         self._install_velocity_update()
         space.add(self.control, self.body, self.shape, self.joint)
@@ -409,15 +472,22 @@ class DiskWorld(FrameRendering, gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
         for name, value in (("substeps", substeps), ("max_episode_steps", max_episode_steps)):
-            if isinstance(value, bool) or int(value) != value or value < 1:
+            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        for name, value in (("dt", dt), ("max_force", max_force), ("accel", accel), ("friction", friction)):
+        for name, value in (("dt", dt), ("max_speed", max_speed), ("radius", radius), ("max_force", max_force),
+                            ("accel", accel), ("friction", friction)):
             _positive(name, value)
-        if not math.isfinite(shaping):
-            raise ValueError(f"shaping must be a finite number, got {shaping!r}")
-        if not 0 < radius < 0.5:
-            raise ValueError(f"radius must lie in (0, 0.5) so the disk fits a one-cell hallway, got {radius!r}")
-        check_speed_bound(max_speed, dt / substeps, radius)
+        check_real("shaping", shaping)
+        if not isinstance(render_size, (int, np.integer)) or isinstance(render_size, bool) or render_size < 16:
+            raise ValueError(f"render_size must be an integer ≥ 16, got {render_size!r}")
+        if not 4 * COLLISION_SLOP < radius < 0.5:
+            raise ValueError(
+                f"radius must lie in ({4 * COLLISION_SLOP}, 0.5) so the disk fits a one-cell hallway and exceeds "
+                f"the contact slop, got {radius!r}"
+            )
+        # the containment rules (see the module docstring); the drive joint is accel (velocity) or friction (force)
+        check_containment(max_speed, dt / substeps, radius, accel if action_type == "velocity" else friction,
+                          "accel" if action_type == "velocity" else "friction")
         self.layout = layout
         self.action_type = action_type
         self.reward_type = reward
@@ -468,6 +538,15 @@ class DiskWorld(FrameRendering, gym.Env):
             step(dt)
 
     # ------------------------------------------------------------ cells <-> positions
+    def _layout_cell(self, name: str, spec: Any) -> Cell:
+        """``layout.cell(spec)``, with any malformed ``spec`` (wrong type too) reported as a ``LayoutError`` naming ``name``."""
+        try:
+            return self.layout.cell(spec)
+        except LayoutError:
+            raise
+        except (TypeError, ValueError, KeyError, IndexError) as err:
+            raise LayoutError(f"{name} must be a free (row, col) cell, a letter or a cell index, got {spec!r}") from err
+
     def cell_of(self, pos: Sequence[float]) -> Cell:
         """Layout cell ``(row, col)`` holding a continuous position."""
         return cell_of(self.layout, pos)
