@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from . import checkpoint
+from .learners import check_mask
 from .models import OptionModels
 from .smdp import OptionLearner
 from .transition import Transition
@@ -99,7 +100,7 @@ class SoftmaxOptionPolicy:
 
 
 def _softmax(h: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
-    allowed = np.ones(len(h), bool) if mask is None else np.asarray(mask, bool)
+    allowed = np.ones(len(h), bool) if mask is None else check_mask(mask, len(h))
     if not allowed.any():
         raise ValueError("no option may start in this state (the initiation mask is all False)")
     z = np.where(allowed, h, -np.inf)
@@ -236,6 +237,9 @@ class OptionPolicyGradient(OptionLearner):
     def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> OptionPolicyGradient:
         cfg = dict(config)
         features = code.get("features")
+        checkpoint.size(cfg, "n_weights"), checkpoint.size(cfg, "n_options")
+        if not isinstance(cfg.get("tabular"), bool) or not isinstance(cfg.get("baseline"), bool):
+            raise checkpoint.CheckpointError("config 'tabular' and 'baseline' must be booleans")
         tabular, n_w = cfg.pop("tabular"), cfg.pop("n_weights")
         if not tabular and features is None:
             raise checkpoint.CheckpointError("the checkpoint holds a linear policy; pass features= "
@@ -245,10 +249,7 @@ class OptionPolicyGradient(OptionLearner):
             if cfg.pop("baseline") else None
         learner = cls(cfg.pop("n_options"), alpha=cfg["alpha"], discount_weighting=cfg["discount_weighting"],
                       seed=cfg["seed"], baseline=baseline, **kw)
-        theta = arrays.get("theta")
-        if theta is None or theta.shape != learner.policy.theta.shape:
-            raise checkpoint.CheckpointError("theta missing or of the wrong shape")
-        learner.policy.theta = theta.astype(float)
+        learner.policy.theta = checkpoint.table(arrays, "theta", learner.policy.theta.shape)
         return learner
 
 

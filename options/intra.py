@@ -370,14 +370,12 @@ class IntraOptionQLearning(_IntraBase, OptionLearner):
         options = code.get("options")
         if options is None:
             raise checkpoint.CheckpointError("an intra-option learner needs options= (options are code)")
-        names = cfg.pop("option_names")
-        if names != [o.name for o in options]:
+        names = cfg.pop("option_names", None)
+        if not isinstance(names, list) or names != [o.name for o in options]:
             raise checkpoint.CheckpointError(f"saved for options {names}, given {[o.name for o in options]}")
         learner = cls(options, **cfg)
         for key in ("q", "counts"):
-            if arrays.get(key) is None or arrays[key].shape != getattr(learner, key).shape:
-                raise checkpoint.CheckpointError(f"array {key!r} missing or of the wrong shape")
-            setattr(learner, key, arrays[key].astype(float))
+            setattr(learner, key, checkpoint.table(arrays, key, getattr(learner, key).shape, kinds="fiub"))
         return learner
 
 

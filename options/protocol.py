@@ -211,15 +211,31 @@ class Learner(ABC):
         config = dict(meta["config"])
         try:
             proto = config.pop("__protocol__")
+            if not isinstance(proto, dict):
+                raise checkpoint.CheckpointError("__protocol__ must be an object")
+            checkpoint.check_sizes(config)           # sizes from the config, before anything is built
+            seed = proto["seed"]
+            if seed is not None and (not checkpoint._is_int(seed) or seed < 0):
+                raise checkpoint.CheckpointError(f"seed must be a non-negative integer or null, got {seed!r:.60}")
+            counters = {k: proto[k] for k in ("num_timesteps", "num_episodes")}
+            for k, v in counters.items():
+                if not checkpoint._is_int(v) or v < 0:
+                    raise checkpoint.CheckpointError(f"{k} must be a non-negative integer, got {v!r:.60}")
+            if not isinstance(proto["episode_stats"], list) or \
+                    not all(isinstance(s, dict) for s in proto["episode_stats"]):
+                raise checkpoint.CheckpointError("episode_stats must be a list of objects")
             learner = cls._from_state(config, arrays, **code)
-            learner.seed = proto["seed"]
-            learner.rng.bit_generator.state = proto["rng_state"]
-            learner.num_timesteps = int(proto["num_timesteps"])
-            learner.num_episodes = int(proto["num_episodes"])
+            learner.seed = seed
+            checkpoint.set_generator_state(learner.rng, proto["rng_state"])
+            learner.num_timesteps = counters["num_timesteps"]
+            learner.num_episodes = counters["num_episodes"]
             learner.episode_stats = [dict(s) for s in proto["episode_stats"]]
-        except checkpoint.CheckpointError:
-            raise
-        except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError, OSError) as e:
+        except checkpoint.CheckpointError as e:
+            if str(e).startswith(str(path)):
+                raise
+            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.__name__} ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError, OSError,
+                OverflowError, ZeroDivisionError) as e:
             raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.__name__} "
                                              f"({type(e).__name__}: {e})") from None
         return learner

@@ -301,9 +301,20 @@ class LogisticRegion(Region):
     def load(cls, path: str | os.PathLike, features: Callable[[Any], np.ndarray] | None = None) -> LogisticRegion:
         meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
         cfg = meta["config"]
-        if "weights" not in arrays:
-            raise checkpoint.CheckpointError(f"{path}: no weights stored")
-        return cls(cfg["name"], arrays["weights"], cfg["bias"], features, cfg["threshold"])
+        try:
+            weights = checkpoint.table(arrays, "weights")
+            if weights.ndim != 1:
+                raise checkpoint.CheckpointError(f"weights must be 1-d, got shape {weights.shape}")
+            for key in ("bias", "threshold"):
+                if isinstance(cfg.get(key), bool) or not isinstance(cfg.get(key), (int, float)):
+                    raise checkpoint.CheckpointError(f"config {key!r} must be a number")
+            if not isinstance(cfg.get("name"), str):
+                raise checkpoint.CheckpointError("config 'name' must be a string")
+            return cls(cfg["name"], weights, cfg["bias"], features, cfg["threshold"])
+        except checkpoint.CheckpointError as e:
+            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as e:
+            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e!r})") from None
 
 
 # ---------------------------------------------------------------- hallway options

@@ -213,12 +213,12 @@ def representation_from(desc: dict[str, Any], weights: np.ndarray,
     if kind == "tabular":
         if features is not None:
             raise ValueError("this checkpoint holds a tabular estimator; it takes no features")
-        rep: Representation = Tabular(desc["n_states"])
+        rep: Representation = Tabular(checkpoint.size(desc, "n_states"))
     elif kind == "linear":
         if features is None:
             raise ValueError("this checkpoint holds a linear estimator: pass features= (the feature "
                              "function is code and is not saved)")
-        rep = Linear(features, desc["n_features"])
+        rep = Linear(features, checkpoint.size(desc, "n_features"))
     else:
         raise checkpoint.CheckpointError(f"unknown representation type {kind!r}")
     try:

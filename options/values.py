@@ -199,10 +199,15 @@ class Estimator(ABC):
                          features: Callable[[Any], np.ndarray] | None) -> Estimator:
         try:
             cfg = meta["config"]
-            rep = representation_from(cfg["representation"], arrays["weights"], features)
+            checkpoint.check_sizes(cfg)                     # sizes from the config, before anything is built
+            if not isinstance(cfg["representation"], dict) or not isinstance(cfg["estimator"], dict):
+                raise checkpoint.CheckpointError("representation and estimator must be objects")
+            rep = representation_from(cfg["representation"], checkpoint.table(arrays, "weights"), features)
             est = cls(rep, **cfg["estimator"])
             est._load_state_arrays(arrays)
-        except (KeyError, TypeError) as e:
+        except checkpoint.CheckpointError as e:
+            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, ZeroDivisionError) as e:
             raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e!r})") from None
         return est
 
@@ -326,10 +331,7 @@ class MonteCarlo(Estimator):
 
     def _load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         if self.counts is not None:
-            counts = np.asarray(arrays["counts"], dtype=np.float64)
-            if counts.shape != self.counts.shape:
-                raise KeyError(f"counts of shape {counts.shape}, expected {self.counts.shape}")
-            self.counts[...] = counts
+            self.counts[...] = checkpoint.table(arrays, "counts", self.counts.shape, kinds="fiu")
 
 
 @dataclass(frozen=True)

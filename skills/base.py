@@ -85,7 +85,7 @@ class Skill:
         return {"params": self.get_params()}
 
     def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
-        self.set_params(arrays["params"])
+        self.set_params(checkpoint.table(arrays, "params"))
 
     def save(self, path: str | os.PathLike) -> Path:
         """Save config and parameters (see :mod:`options.checkpoint`)."""
@@ -95,9 +95,20 @@ class Skill:
     def load(cls, path: str | os.PathLike) -> Skill:
         """Load a skill saved by :meth:`save`; a wrong kind or version raises ``CheckpointError``."""
         meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        skill = cls.from_config(meta["config"])
+        try:
+            checkpoint.check_sizes(meta["config"])     # sizes from the config, before anything is built
+            skill = cls.from_config(meta["config"])
+        except checkpoint.CheckpointError as e:
+            raise checkpoint.CheckpointError(f"{path}: config does not describe a {cls.kind} ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, RuntimeError,
+                ZeroDivisionError) as e:
+            raise checkpoint.CheckpointError(f"{path}: config does not describe a {cls.kind} "
+                                             f"({type(e).__name__}: {e})") from None
         try:
             skill.load_state_arrays(arrays)
-        except (KeyError, ValueError) as e:
+        except checkpoint.CheckpointError as e:
             raise checkpoint.CheckpointError(f"{path}: parameters do not fit a {cls.kind} ({e})") from None
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, RuntimeError) as e:
+            raise checkpoint.CheckpointError(f"{path}: parameters do not fit a {cls.kind} "
+                                             f"({type(e).__name__}: {e})") from None
         return skill

@@ -74,10 +74,11 @@ class TorchCritic:
     @classmethod
     def from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], name: str = "critic") -> TorchCritic:
         """Inverse of :meth:`state`."""
+        checkpoint.check_sizes({k: config[k] for k in ("obs_dim", "hidden")})
         critic = cls(config["obs_dim"], config["hidden"], config["lr"])
         prefix = f"{name}/"
-        critic.net.load_state_dict({k[len(prefix):]: torch.as_tensor(v) for k, v in arrays.items()
-                                    if k.startswith(prefix)})
+        critic.net.load_state_dict({k[len(prefix):]: torch.as_tensor(checkpoint.table(arrays, k, None))
+                                    for k in arrays if k.startswith(prefix)})
         load_optimizer_state(critic.optimizer, config["optimizer"], arrays, f"{name}_optimizer")
         return critic
 
@@ -110,7 +111,13 @@ def estimator_from_state(config: dict[str, Any] | None, arrays: dict[str, np.nda
         return None
     if config["type"] == "torch_critic":
         return TorchCritic.from_state(config, arrays, name)
+    if not isinstance(config, dict):
+        raise checkpoint.CheckpointError(f"the {name} config must be an object or null")
     if config["type"] == "estimator":
+        if not (isinstance(config["kind"], str) and isinstance(config["version"], int)
+                and not isinstance(config["version"], bool) and isinstance(config["config"], dict)):
+            raise checkpoint.CheckpointError(f"the {name} config needs a string kind, an integer version "
+                                             f"and a config object")
         prefix = f"{name}/"
         own = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
         with tempfile.TemporaryDirectory() as d:

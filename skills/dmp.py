@@ -66,7 +66,7 @@ import numpy as np
 from .base import Skill
 from .dmp_coupling import Coupling, ObstacleAvoidance
 from .dmp_imitation import check_demo, ridge_fit
-from .dmp_system import DMPError, Maps, as_vector, discretise, goal_gain, simulate
+from .dmp_system import DMPError, Maps, as_vector, check_load_config, discretise, goal_gain, simulate
 from .tracking import ClosedLoopResult, Plant, PointMass, track
 
 __all__ = ["DMP", "ClosedLoopResult", "Coupling", "DMPError", "ObstacleAvoidance", "PointMass"]
@@ -287,6 +287,12 @@ class DMP(Skill):
         """
         rms = np.sqrt(np.mean(self.maps().phi_y ** 2, axis=0))
         return np.tile(1.0 / rms, self.n_dims)
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> DMP:
+        """A DMP from a stored config, its sizes checked first (:func:`skills.dmp_system.check_load_config`)."""
+        check_load_config(config)
+        return cls(**config)
 
     def config(self) -> dict[str, Any]:
         return {"n_dims": self.n_dims, "n_basis": self.n_basis, "duration": self._duration, "dt": self._dt,

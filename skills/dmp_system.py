@@ -19,6 +19,7 @@ holds those responses.  :func:`goal_gain` is the forcing gain of goal scaling,
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -100,3 +101,25 @@ def simulate(steps: tuple[np.ndarray, np.ndarray, np.ndarray], y: np.ndarray, z:
         Y[k + 1] = a00 * yk + a01 * zk + g0[j][0] * uk + g1[j][0] * du
         Z[k + 1] = a10 * yk + a11 * zk + g0[j][1] * uk + g1[j][1] * du
     return Y, Z
+
+
+MAX_LOAD_STEPS = 10**6
+"""Most time steps (``duration / dt``) a loaded DMP may imply."""
+
+
+def check_load_config(config: Any) -> None:
+    """Refuse a stored DMP config whose sizes or implied grid (``duration/dt × n_basis × n_dims``) exceed the
+    load limits, before anything is built (:class:`~options.checkpoint.CheckpointError`)."""
+    from options import checkpoint
+
+    if not isinstance(config, dict):
+        raise checkpoint.CheckpointError("a DMP config must be an object")
+    n_dims, n_basis = checkpoint.size(config, "n_dims"), checkpoint.size(config, "n_basis", minimum=2)
+    duration, dt = config.get("duration", 1.0), config.get("dt", 0.01)
+    for key, v in (("duration", duration), ("dt", dt)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v > 0):
+            raise checkpoint.CheckpointError(f"config {key!r} must be a positive finite number, got {v!r:.60}")
+    steps = duration / dt
+    if steps > MAX_LOAD_STEPS or (steps + 1) * n_basis * n_dims > checkpoint.MAX_ELEMENTS:
+        raise checkpoint.CheckpointError(f"duration/dt = {steps:.3g} steps × {n_basis} basis × {n_dims} dims "
+                                         "exceeds the load limits")

@@ -337,6 +337,29 @@ class KitchenSkill(Skill):
         """The gains by name."""
         return dict(zip(self.PARAMS, self._theta.tolist()))
 
+    #: Most grid cells (rows × columns) the layout of a loaded skill may have (its router is all-pairs).
+    MAX_LOAD_CELLS: ClassVar[int] = 4096
+
+    @classmethod
+    def from_config(cls, config: dict[str, Any]) -> KitchenSkill:
+        """A skill from a stored config; the layout's size is checked before its router is built."""
+        from options import checkpoint
+
+        if not isinstance(config, dict):
+            raise checkpoint.CheckpointError("a kitchen skill config must be an object")
+        checkpoint.size(config, "n_blocks", limit=1024)
+        checkpoint.size(config, "block", limit=config["n_blocks"] - 1, minimum=0)
+        text = config.get("layout")
+        if not isinstance(text, str):
+            raise checkpoint.CheckpointError("config 'layout' must be a string")
+        rows = text.strip("\n").split("\n")
+        if len(rows) * max(len(r) for r in rows) > cls.MAX_LOAD_CELLS:
+            raise checkpoint.CheckpointError(f"layout of {len(rows)} rows × {max(len(r) for r in rows)} columns "
+                                             f"exceeds {cls.MAX_LOAD_CELLS} cells")
+        if not isinstance(config.get("gripper"), bool):
+            raise checkpoint.CheckpointError("config 'gripper' must be a boolean")
+        return cls(**config)
+
     def config(self) -> dict[str, Any]:
         return {"block": self.block, "n_blocks": self.n_blocks, "gripper": self.gripper, "layout": self.layout_text,
                 "max_speed": self.max_speed, "radius": self.radius, "block_size": self.block_size}

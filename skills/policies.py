@@ -246,8 +246,14 @@ class TorchPolicy(Skill):
         for k, v in own.items():
             if tuple(arrays[k].shape) != tuple(v.shape):
                 raise ValueError(f"{k} has shape {arrays[k].shape}, expected {tuple(v.shape)}")
+            if arrays[k].dtype.kind != "f":
+                raise ValueError(f"{k} has dtype {arrays[k].dtype}, expected a real float")
         self.net.load_state_dict({k: torch.as_tensor(a, dtype=torch.float64) for k, a in arrays.items()})
         if sampler is not None:
+            want = tuple(self.generator.get_state().shape)
+            if sampler.dtype != np.uint8 or tuple(sampler.shape) != want:
+                raise ValueError(f"sampler generator state must be uint8 of shape {want}, "
+                                 f"got {sampler.dtype} of shape {sampler.shape}")
             self.generator.set_state(torch.from_numpy(np.ascontiguousarray(sampler, dtype=np.uint8)))
 
 

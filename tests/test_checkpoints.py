@@ -64,7 +64,7 @@ def test_plain_pickle_named_npz_is_refused_without_running_it(tmp_path):
     marker = tmp_path / "executed"
     path = tmp_path / "evil.npz"
     path.write_bytes(pickle.dumps({"q": _Payload(marker)}))
-    with pytest.raises(CheckpointError, match="pickle"):
+    with pytest.raises(CheckpointError, match="not a zip archive, so not a readable checkpoint"):
         checkpoint.load(path)
     assert not marker.exists()
 

@@ -38,6 +38,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from .. import checkpoint
 from ..protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
 from ..transition import Transition
 from .checks import check_mask, check_option, check_shared
@@ -236,8 +237,8 @@ class TorchOptionCritic(Learner):
         if (learner.obs_dim, learner.n_actions) != (obs_dim, n_actions):
             raise ValueError(f"network for {obs_dim} observations × {n_actions} actions, "
                              f"env has {learner.obs_dim} × {learner.n_actions}")
-        learner.net.load_state_dict({k[4:]: torch.from_numpy(np.array(v)) for k, v in arrays.items()
-                                     if k.startswith("net.")})
+        learner.net.load_state_dict({k[4:]: torch.from_numpy(checkpoint.table(arrays, k, None, dtype=v.dtype))
+                                     for k, v in arrays.items() if k.startswith("net.")})
         load_optimizer_state(learner.optimizer, opt_config, arrays)
         return learner
 

@@ -50,6 +50,7 @@ from typing import Any, Literal
 
 import numpy as np
 
+from .. import checkpoint
 from ..protocol import Budget, Callback, Learner, episode_stats
 from .checks import check_mask, check_option, check_shared
 from .theory import boltzmann, sigmoid, start_distribution
@@ -402,10 +403,7 @@ class TabularOptionCritic(Learner):
                     env: Any) -> TabularOptionCritic:
         learner = cls(env, OptionCriticConfig(**config))
         for name in _TABLES:
-            want = getattr(learner, name).shape
-            if name not in arrays or arrays[name].shape != want:
-                raise ValueError(f"array {name!r} missing or not of shape {want} (the env's size)")
-            setattr(learner, name, arrays[name].astype(float))
+            setattr(learner, name, checkpoint.table(arrays, name, getattr(learner, name).shape))
         return learner
 
     @classmethod
