@@ -28,7 +28,6 @@ import json
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -41,6 +40,7 @@ from benchmarks._report import emit  # noqa: E402
 from options.kitchen import kitchen_world  # noqa: E402
 from skills.kitchen import load_skills  # noqa: E402
 from skillworks.experiments.kitchen import KitchenConfig, learn_high_level, training_info  # noqa: E402
+from skillworks.processes import process_pool  # noqa: E402
 
 PLOT = ROOT / "docs" / "img" / "kitchen_hierarchy.png"
 
@@ -66,7 +66,7 @@ def _hier_seed(args: tuple[int, int, int, int, int, int]) -> dict:
 
 def _map(fn, jobs: list, workers: int) -> list:
     if workers > 1 and len(jobs) > 1:
-        with ProcessPoolExecutor(min(workers, len(jobs))) as pool:
+        with process_pool(min(workers, len(jobs))) as pool:  # workers end with this process
             return list(pool.map(fn, jobs))
     return [fn(j) for j in jobs]
 

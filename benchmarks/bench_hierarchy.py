@@ -32,7 +32,6 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -40,6 +39,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from benchmarks._report import emit  # noqa: E402
+from skillworks.processes import process_pool  # noqa: E402
 
 
 # ---------------------------------------------------------------- flat PPO
@@ -75,7 +75,7 @@ def flat_ppo(seeds: list[int], steps: int, n_eval: int, max_episode_steps: int, 
              start=None) -> list[dict]:
     jobs = [(s, steps, n_eval, max_episode_steps, start) for s in seeds]
     if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
+        with process_pool(workers) as pool:  # workers end with this process (skillworks.processes)
             return list(pool.map(_ppo_run, jobs))
     return [_ppo_run(j) for j in jobs]
 

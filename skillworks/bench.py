@@ -3,7 +3,8 @@
 The benchmarks (``benchmarks/bench_<name>.py``, side by side with the peers, one JSON line
 per figure) ship with the source, not the wheel: they are looked for in the current
 directory, the folders above it, and the checkout this package was installed from.  Each
-runs in its own process from the checkout's root; its report is echoed (unless
+runs in its own process from the checkout's root (one that ends with this one:
+:mod:`skillworks.processes`); its report is echoed (unless
 ``--quiet``) and kept in ``<out>/<name>.log``, its figures in ``<out>/figures.jsonl``.
 """
 
@@ -21,6 +22,7 @@ from typing import Annotated
 import tyro
 
 from .commands import UsageError, command_main, doc_summary, parse
+from .processes import popen, terminate_on_sigterm
 from .runs import default_run_dir
 
 __all__ = ["BenchArgs", "find_benchmarks", "main"]
@@ -67,7 +69,8 @@ def _run_one(path: Path, log: Path, figures: Path, quiet: bool) -> int:
     root = path.parent.parent
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
     with open(log, "w", encoding="utf-8") as report, open(figures, "a", encoding="utf-8") as figs, \
-            subprocess.Popen([sys.executable, str(path)], cwd=root, env=env, stdout=subprocess.PIPE, text=True) as proc:
+            popen([sys.executable, str(path)], cwd=root, env=env, stdout=subprocess.PIPE, text=True) as proc, \
+            terminate_on_sigterm(proc.terminate):  # the script (and its workers) end with us
         for line in proc.stdout:
             report.write(line)
             if not quiet:

@@ -29,7 +29,7 @@ import tyro
 
 from .runs import RunFolderError, default_run_dir
 
-__all__ = ["UsageError", "Command", "check_ranges", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
+__all__ = ["UsageError", "Command", "check_ranges", "check_seed", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
            "doc_summary"]
 
 T = TypeVar("T")
@@ -57,7 +57,9 @@ def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tupl
                  probabilities: tuple[str, ...] = (), discounts: tuple[str, ...] = ()) -> None:
     """The range checks every experiment config makes in ``__post_init__``: a ``ValueError`` naming the
     first field that is not ``≥ 1`` (``positive``), ``≥ 0`` (``non_negative``), in ``[0, 1]``
-    (``probabilities``) or in ``(0, 1]`` (``discounts``)."""
+    (``probabilities``) or in ``(0, 1]`` (``discounts``).  A ``seed`` field, when the config has
+    one, is checked too (:func:`check_seed`)."""
+    check_seed(config)
     for name in positive:
         if getattr(config, name) < 1:
             raise ValueError(f"{name} must be positive, got {getattr(config, name)}")
@@ -70,6 +72,16 @@ def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tupl
     for name in discounts:
         if not 0.0 < getattr(config, name) <= 1.0:
             raise ValueError(f"{name} must be in (0, 1], got {getattr(config, name)}")
+
+
+def check_seed(config: Any, names: tuple[str, ...] = ("seed",)) -> None:
+    """A ``ValueError`` naming the first of ``names`` (present on ``config``) that is not an int ≥ 0."""
+    for name in names:
+        if not hasattr(config, name):
+            continue
+        value = getattr(config, name)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"{name} = {value!r}: a seed must be an int ≥ 0")
 
 
 def version_line() -> str:
@@ -157,11 +169,17 @@ def command_main(prog: str, body: Callable[[list[str]], int], argv: list[str] | 
     if "--version" in argv[: argv.index("--") if "--" in argv else len(argv)]:
         print(version_line())
         return 0
+    from .processes import Terminated
+
     try:
         return body(argv)
     except UsageError as e:
         print(f"{prog}: error: {e}", file=sys.stderr)
         return 2
+    except Terminated as e:  # SIGTERM: workers stopped, what was written is kept; re-running resumes
+        print(f"{prog}: terminated by signal {e.signum}; run it again with the same --out to resume",
+              file=sys.stderr)
+        return 128 + e.signum
 
 
 def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[str, Any]],

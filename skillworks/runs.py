@@ -12,12 +12,24 @@ Appending survives SIGKILL: each row is one ``write`` of a complete line
 followed by ``flush`` + ``fsync``; a torn last line (a write cut short) has no
 trailing newline, and is detected and dropped when the file is opened again,
 so a resumed run neither loses a finished row nor duplicates one.
+
+One writer at a time: a :class:`RunFolder` holds an exclusive ``flock`` on the folder itself
+(``<folder>/.lock`` where a filesystem cannot lock a directory) from opening to
+:meth:`RunFolder.close` (or the end of its process: the OS releases the lock on exit, crash
+or ``SIGKILL``); a second one — another process, or another ``RunFolder`` in
+this one — is refused at once with :class:`RunFolderLocked`.  Off POSIX (no ``fcntl``) there
+is no lock.
+
+Identifier columns (:data:`TEXT_COLUMNS`, e.g. ``variant``) are read back as the strings
+that were written — ``"01"``, ``"1e5"`` stay strings — other cells are parsed back to
+int/float/bool where they look like one.
 """
 
 from __future__ import annotations
 
 import csv
 import dataclasses
+import errno
 import io
 import json
 import math
@@ -26,7 +38,11 @@ import time
 from pathlib import Path
 from typing import Any, Iterable
 
-__all__ = ["RunFolderError", "CsvLog", "RunFolder", "to_config_dict", "default_run_dir"]
+__all__ = ["RunFolderError", "RunFolderLocked", "CsvLog", "RunFolder", "TEXT_COLUMNS", "to_config_dict",
+           "default_run_dir"]
+
+TEXT_COLUMNS = ("variant",)
+"""Columns that hold identifiers: never parsed as numbers when rows are read back."""
 
 
 def default_run_dir(command: str) -> Path:
@@ -36,6 +52,34 @@ def default_run_dir(command: str) -> Path:
 
 class RunFolderError(ValueError):
     """A run folder or metrics file that cannot be used as asked (other config, mismatched row keys)."""
+
+
+class RunFolderLocked(RunFolderError):
+    """Another writer (process or open :class:`RunFolder`) holds the run folder's lock."""
+
+
+def _lock(folder: Path) -> int | None:
+    """An exclusive, non-blocking ``flock`` on the folder itself: its open fd, or RunFolderLocked.
+
+    The directory is locked (nothing is written into it); where a filesystem refuses to lock
+    a directory, the file ``<folder>/.lock`` is locked instead.
+    """
+    try:
+        import fcntl
+    except ImportError:  # not POSIX: no lock
+        return None
+    for path, flags in ((folder, os.O_RDONLY), (folder / ".lock", os.O_RDWR | os.O_CREAT)):
+        fd = os.open(path, flags, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return fd
+        except OSError as e:
+            os.close(fd)
+            if e.errno in (errno.EWOULDBLOCK, errno.EAGAIN, errno.EACCES):
+                raise RunFolderLocked(f"{folder} is in use by another writer (its lock is held, "
+                                      "e.g. a run or sweep still going); wait for it to end or use another "
+                                      "folder") from None
+    return None
 
 
 def to_config_dict(config: Any) -> dict[str, Any]:
@@ -82,9 +126,10 @@ class CsvLog:
     The header comes from the first row's keys; every later row must have the same keys.
     """
 
-    def __init__(self, path: str | os.PathLike, fsync: bool = True):
+    def __init__(self, path: str | os.PathLike, fsync: bool = True, text_columns: Iterable[str] = TEXT_COLUMNS):
         self.path = Path(path)
         self.fsync = fsync
+        self.text_columns = frozenset(text_columns)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self._header: list[str] | None = None
         self._count = 0
@@ -146,11 +191,28 @@ class CsvLog:
         self._header = header
         self._count += len(rows)
 
+    def replace(self, rows: list[dict[str, Any]]) -> None:
+        """Write the whole table ``rows`` in one go, atomically: afterwards the file is all of it, or
+        (killed before the rename) what it was before — never a prefix.  The header is ``rows[0]``'s keys."""
+        if not rows:
+            raise RunFolderError(f"{self.path}: cannot write an empty table")
+        self._header = list(rows[0])
+        self.rewrite(rows)
+
+    @staticmethod
+    def round_trip(rows: list[dict[str, Any]], text_columns: Iterable[str] = TEXT_COLUMNS) -> list[dict[str, Any]]:
+        """``rows`` as :meth:`rows` would read them back once written (to compare a table on disk with one)."""
+        text = frozenset(text_columns)
+        return [{k: _format(v) if k in text else _parse(_format(v)) for k, v in r.items()} for r in rows]
+
     def rewrite(self, rows: list[dict[str, Any]]) -> None:
         """Replace the whole file by ``rows`` atomically (temp file, fsync, rename); header kept."""
         header = self._header
         if header is None:
             return
+        for r in rows:
+            if set(r) != set(header):
+                raise RunFolderError(f"{self.path}: row keys {list(r)} differ from the header {header}")
         buf = io.StringIO()
         writer = csv.writer(buf, lineterminator="\n")
         writer.writerow(header)
@@ -164,7 +226,7 @@ class CsvLog:
         self._count = len(rows)
 
     def rows(self) -> list[dict[str, Any]]:
-        """All complete rows, values parsed back to int/float/bool/str."""
+        """All complete rows, values parsed back to int/float/bool/str (``text_columns`` stay str)."""
         if not self.path.exists():
             return []
         text = self.path.read_text(encoding="utf-8")
@@ -174,7 +236,8 @@ class CsvLog:
         header = next(reader, None)
         if header is None:
             return []
-        return [{k: _parse(v) for k, v in zip(header, line)} for line in reader]
+        text_columns = self.text_columns
+        return [{k: v if k in text_columns else _parse(v) for k, v in zip(header, line)} for line in reader]
 
     def done_keys(self, *keys: str) -> set[tuple]:
         """The set of ``tuple(row[k] for k in keys)`` over rows already written (for resuming)."""
@@ -236,6 +299,8 @@ class RunFolder:
     ``RunFolder(path, config)`` creates the folder and writes ``config.json``; reopening an
     existing folder with the same config resumes it (rows already logged stay), with a
     different config raises :class:`RunFolderError` — nothing already there is overwritten.
+    While open it holds the folder's lock (module docstring): a second writer gets
+    :class:`RunFolderLocked` before anything is read or written.
 
     ``tensorboard``: ``None`` writes TensorBoard scalars when the package is installed,
     ``True`` requires it, ``False`` never. Each row's ``step_key`` column (else the row
@@ -249,7 +314,17 @@ class RunFolder:
                  step_key: str = "episode", group_keys: Iterable[str] = ("variant", "seed")):
         self.path = Path(path)
         self.config = to_config_dict(config)
+        self._tb = None
+        self._lock_fd: int | None = None
         self.path.mkdir(parents=True, exist_ok=True)
+        self._lock_fd = _lock(self.path)
+        try:
+            self._open(tensorboard, step_key, group_keys)
+        except BaseException:
+            self.close()
+            raise
+
+    def _open(self, tensorboard: bool | None, step_key: str, group_keys: Iterable[str]) -> None:
         config_path = self.path / self.CONFIG
         if config_path.exists():
             try:
@@ -327,9 +402,19 @@ class RunFolder:
         return path / (name if Path(name).suffix else f"{name}.png")
 
     def close(self) -> None:
+        """Flush TensorBoard and release the folder's lock (idempotent)."""
         if self._tb is not None:
             self._tb.close()
             self._tb = None
+        fd, self._lock_fd = getattr(self, "_lock_fd", None), None
+        if fd is not None:
+            os.close(fd)  # releases the flock (unless a forked child still shares the descriptor)
+
+    def __del__(self) -> None:
+        try:
+            self.close()
+        except Exception:
+            pass
 
     def __enter__(self) -> "RunFolder":
         return self

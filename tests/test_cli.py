@@ -253,7 +253,7 @@ def test_render_unknown_world(tmp_path, monkeypatch, capsys):
 # --------------------------------------------------------------------------- ablate
 
 def _spec(tmp_path, **patch) -> Path:
-    data = {"example": "tests.test_sweep", "seeds": 2, "base": {"episodes": 3},
+    data = {"example": "tests.test_sweep:run", "seeds": 2, "base": {"episodes": 3},
             "variants": {"up": {"mode": "up"}, "down": {"mode": "down"}}}
     data.update(patch)
     path = tmp_path / "spec.json"

@@ -32,6 +32,7 @@ def test_config_written_and_same_config_reopens(tmp_path):
     folder = RunFolder(tmp_path / "r", Cfg(seed=3), tensorboard=False)
     assert json.loads((tmp_path / "r" / "config.json").read_text()) == {"seed": 3, "alpha": 0.125, "sizes": [1, 2]}
     folder.log(episode=0, ret=1.5)
+    folder.close()                                          # one writer at a time: release, then reopen
     again = RunFolder(tmp_path / "r", {"seed": 3, "alpha": 0.125, "sizes": [1, 2]}, tensorboard=False)
     assert again.rows() == [{"episode": 0, "ret": 1.5}]
 
@@ -74,6 +75,7 @@ def test_torn_last_line_dropped_on_reopen_and_not_duplicated(tmp_path):
     with open(tmp_path / "metrics.csv", "a") as f:
         f.write("3,0.4285")                                    # a write cut short by a kill
     assert len(folder.rows()) == 3                             # readers ignore the torn line
+    folder.close()
     resumed = RunFolder(tmp_path, {}, tensorboard=False)
     start = len(resumed.done_keys("episode"))
     for i in range(start, 5):
@@ -182,6 +184,7 @@ def test_log_many_and_prune_incomplete_batches(tmp_path):
     folder.log_many([{"seed": s, "episode": e, "steps": 10 * s + e} for s in (0, 1) for e in range(4)])
     with open(tmp_path / "metrics.csv", "a") as f:       # seed 2's batch cut after two rows and a torn one
         f.write("2,0,20\n2,1,21\n2,2")
+    folder.close()
     resumed = RunFolder(tmp_path, {}, tensorboard=False)
     assert resumed.prune_incomplete(("seed",), count=4) == {(0,), (1,)}
     resumed.log_many([{"seed": 2, "episode": e, "steps": 20 + e} for e in range(4)])

@@ -1,6 +1,6 @@
 """Sweep runner: validation before running, exact resume after SIGTERM/SIGKILL, retries, Ray = local.
 
-The example swept here is the tiny fake below (``example = "tests.test_sweep"``), so these
+The example swept here is the tiny fake below (``example = "tests.test_sweep:run"``), so these
 tests do not depend on the speed of the real experiments.
 """
 
@@ -68,7 +68,7 @@ def run(config: FakeConfig, run_dir=None, progress: bool = True) -> dict:
 
 
 def spec_dict(**extra) -> dict:
-    data = {"example": "tests.test_sweep", "seeds": 4, "base": {"episodes": 6},
+    data = {"example": "tests.test_sweep:run", "seeds": 4, "base": {"episodes": 6},
             "variants": {"up": {"mode": "up"}, "down": {"mode": "down", "drift": 0.3}, "flat": {"drift": 0}}}
     data.update(extra)
     return data
@@ -127,7 +127,9 @@ def test_bad_variant_is_refused_before_anything_runs(tmp_path, variants, message
     ({"seeds": "ten"}, "'seeds' must be"),
     ({"retries": -1}, "'retries'"),
     ({"colour": 1}, r"unknown key\(s\) \['colour'\]"),
-    ({"example": "no_such_example_xyz"}, "unknown example"),
+    ({"example": "no_such_example_xyz"}, "not allowed: name a registered experiment"),
+    ({"example": "no_such_module_xyz:run"}, "unknown example"),
+    ({"seeds": [0, -1]}, r"seeds\[1\] = -1: a seed must be an int ≥ 0"),
 ])
 def test_bad_sweep_file_is_refused(tmp_path, patch, message):
     with pytest.raises(SweepConfigError, match=message):
@@ -136,7 +138,7 @@ def test_bad_sweep_file_is_refused(tmp_path, patch, message):
 
 def test_toml_and_json_files_parse_to_the_same_spec(tmp_path):
     toml = tmp_path / "s.toml"
-    toml.write_text('example = "tests.test_sweep"\nseeds = 4\n[base]\nepisodes = 6\n'
+    toml.write_text('example = "tests.test_sweep:run"\nseeds = 4\n[base]\nepisodes = 6\n'
                     '[variants.up]\nmode = "up"\n[variants.down]\nmode = "down"\ndrift = 0.3\n'
                     '[variants.flat]\ndrift = 0\n')
     js = tmp_path / "s.json"
@@ -149,7 +151,7 @@ def test_toml_and_json_files_parse_to_the_same_spec(tmp_path):
 
 
 def test_resolve_example_finds_run_and_config():
-    fn, cls = resolve_example("tests.test_sweep")
+    fn, cls = resolve_example("tests.test_sweep:run")
     assert fn.__name__ == "run" and cls.__name__ == "FakeConfig"
 
 
@@ -306,7 +308,7 @@ def test_worker_on_a_node_without_the_sweep_folder_ships_files_back(tmp_path):
     out = tmp_path / "s"
     sweep = Sweep(SweepSpec.from_dict(spec_dict(seeds=1)), out, workers=1, progress=False)
     sweep.run()
-    task = Task("tests.test_sweep", "up", 0, {"seed": 0, "episodes": 6, "mode": "up"}, str(out), "another-id", 1)
+    task = Task("tests.test_sweep:run", "up", 0, {"seed": 0, "episodes": 6, "mode": "up"}, str(out), "another-id", 1)
     reply = execute(task)
     assert reply["ok"] and sorted(reply["files"]) == ["config.json", "metrics.csv", "result.json"]
     assert not (out / "runs" / "up" / "seed_0.partial").exists()

@@ -38,7 +38,7 @@ from options.models import TabularMDP, option_models
 from options.option import initiation_mask
 from worlds.grid import GridWorld
 
-from ..commands import UsageError, command_main, doc_summary, parse
+from ..commands import UsageError, check_seed, command_main, doc_summary, parse
 from ..runs import CsvLog, RunFolder, RunFolderError
 from ..sweep import SweepConfigError, SweepSpec, load_spec
 from ..sweep.cli import SweepArgs, run_spec, with_seeds
@@ -110,6 +110,7 @@ class PredictionConfig:
     def __post_init__(self):
         if self.episodes < 1 or self.max_steps < 1 or self.n < 1:
             raise ValueError("episodes, max_steps and n must be ≥ 1")
+        check_seed(self)
         if not (self.alpha > 0 and 0.0 <= self.lam <= 1.0 and 0.0 < self.gamma <= 1.0):
             raise ValueError(f"need alpha > 0, lam ∈ [0, 1], gamma ∈ (0, 1]; got {self.alpha}, {self.lam}, {self.gamma}")
 

@@ -40,7 +40,7 @@ from skills.policies import (LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxP
                              particle_unstructured)
 from worlds.particle import SOLVED_RETURN, batch_rollout
 
-from ..commands import Command, doc_summary, experiment_main
+from ..commands import Command, check_seed, doc_summary, experiment_main
 from ..runs import RunFolder, default_run_dir
 
 SEEDS = (1, 2, 3, 4, 5)
@@ -190,6 +190,7 @@ class CourseConfig:
                 raise ValueError(f"unknown task {name!r}; choose from {list(TASKS)}")
         if not self.tasks or self.seeds < 1:
             raise ValueError("need at least one task and one seed")
+        check_seed(self)
 
 
 def _task(name: str, config: CourseConfig) -> dict[str, Any]:

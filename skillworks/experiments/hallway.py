@@ -28,7 +28,6 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Annotated, Literal
@@ -50,6 +49,7 @@ from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
 from ..commands import Command, check_ranges, doc_summary, experiment_main
 from ..plots import plot_curves, summary_table
+from ..processes import process_pool
 from ..runs import CsvLog, RunFolder, default_run_dir
 
 GOALS = {"G1": G1, "G2": G2}
@@ -192,15 +192,19 @@ def run(config: HallwayConfig | None = None, run_dir: str | os.PathLike | None =
     """Run (a) and (b); write the run folder; return a summary dictionary."""
     config = config or HallwayConfig()
     run_dir = Path(run_dir or default_run_dir("hallway"))
-    folder = RunFolder(run_dir, config, tensorboard=False)
+    with RunFolder(run_dir, config, tensorboard=False) as folder:  # locked until the run ends
+        return _run(config, run_dir, folder, progress)
+
+
+def _run(config: HallwayConfig, run_dir: Path, folder: RunFolder, progress: bool) -> dict:
     t0 = time.perf_counter()
     summary: dict = {"run_dir": str(run_dir)}
 
     if config.planning:
         plan = planning(config)
         plan_log = CsvLog(run_dir / "planning.csv")
-        if len(plan_log) == 0:  # deterministic: a resumed run keeps the rows it wrote
-            plan_log.extend(plan)
+        if plan_log.rows() != CsvLog.round_trip(plan):  # absent, torn or stale: the whole table, atomically
+            plan_log.replace(plan)
         summary["planning"] = plan
         if config.plots:
             _plot_planning(config, run_dir / "value_iteration.png")
@@ -209,7 +213,7 @@ def run(config: HallwayConfig | None = None, run_dir: str | os.PathLike | None =
     jobs = [(config, g, o, config.seed + i) for g in config.goals for o in config.option_sets
             for i in range(config.seeds) if (g, o, config.seed + i) not in done]
     bar = tqdm(total=len(jobs), desc="SMDP Q-learning runs", disable=not progress)
-    with ProcessPoolExecutor(config.workers) if config.workers > 1 else _Inline() as pool:
+    with process_pool(config.workers) if config.workers > 1 else _Inline() as pool:  # workers end with us
         for goal, option_set, seed, steps in pool.map(_job, jobs):
             folder.log_many([{"goal": goal, "options": option_set, "seed": seed, "episode": e, "steps": int(s)}
                              for e, s in enumerate(steps)])
@@ -229,7 +233,6 @@ def run(config: HallwayConfig | None = None, run_dir: str | os.PathLike | None =
     table = summary_table(finals, metric="steps per episode, last 10% of episodes")
     (run_dir / "summary.md").write_text(_summary_text(summary, table), encoding="utf-8")
     summary["seconds"] = time.perf_counter() - t0
-    folder.close()
     return summary
 
 

@@ -23,6 +23,10 @@ once ``result.json`` is written, and only then gets its row; a re-started sweep 
 partial folders, adopts finished folders that lack a row, and runs what is missing — so a
 SIGTERM/SIGKILL of the runner neither loses nor duplicates a row.
 
+What runs: a sweep file's ``example`` is a registered name (:data:`~skillworks.sweep.spec.EXPERIMENTS`,
+:func:`~skillworks.sweep.spec.register_experiment`) or an explicit ``"package.module:function"``;
+anything else is refused before any import.  One sweep per folder at a time (the folder's lock).
+
 Modules: :mod:`~skillworks.sweep.spec` (the spec and its checks), :mod:`~skillworks.sweep.tasks`
 (one run in a worker), :mod:`~skillworks.sweep.backends` (local processes, Ray),
 :mod:`~skillworks.sweep.runner` (:class:`Sweep`), :mod:`~skillworks.sweep.summary` (plots,
@@ -30,8 +34,8 @@ Modules: :mod:`~skillworks.sweep.spec` (the spec and its checks), :mod:`~skillwo
 """
 
 from .runner import Interrupted, Sweep
-from .spec import SweepConfigError, SweepSpec, build_config, load_spec, resolve_example
+from .spec import EXPERIMENTS, SweepConfigError, SweepSpec, build_config, load_spec, register_experiment, resolve_example
 from .summary import summarize
 
 __all__ = ["SweepConfigError", "SweepSpec", "Sweep", "Interrupted", "build_config", "load_spec", "resolve_example",
-           "summarize"]
+           "summarize", "EXPERIMENTS", "register_experiment"]

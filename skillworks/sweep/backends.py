@@ -36,9 +36,9 @@ def _preimport() -> None:
         pass
 
 
-def _worker_loop(conn) -> None:
+def _worker_loop(conn, parent_pid: int) -> None:
     """Body of a local worker process: run the tasks sent down its pipe until the pipe closes."""
-    worker_init()
+    worker_init(parent_pid)
     while True:
         try:
             task = conn.recv()
@@ -54,8 +54,8 @@ class LocalBackend:
 
     Each worker runs one task at a time, so a worker that dies (segfault, ``os._exit``, out
     of memory) identifies exactly the run that killed it: that run alone is charged a
-    failed attempt and the worker is replaced. Workers die with the runner
-    (``PR_SET_PDEATHSIG`` on Linux).
+    failed attempt and the worker is replaced. Workers end with the runner
+    (:mod:`skillworks.processes`: ``PR_SET_PDEATHSIG`` on Linux, else a watchdog thread).
     """
 
     def __init__(self, workers: int):
@@ -71,7 +71,7 @@ class LocalBackend:
 
     def _spawn(self) -> tuple[Any, Any]:
         ours, theirs = self._ctx.Pipe(duplex=True)
-        process = self._ctx.Process(target=_worker_loop, args=(theirs,), daemon=True, name="sweep-worker")
+        process = self._ctx.Process(target=_worker_loop, args=(theirs, os.getpid()), daemon=True, name="sweep-worker")
         process.start()
         theirs.close()                     # the worker holds the only other end: EOF when it dies
         return process, ours

@@ -4,7 +4,9 @@ Resuming is exact: a run executes in ``seed_<s>.partial-<id>``, is renamed to ``
 once ``result.json`` is written, and only then gets its row; a re-started sweep drops
 partial folders, adopts finished folders that lack a row, and runs what is missing — so a
 SIGTERM/SIGKILL of the runner neither loses nor duplicates a row.  Failed attempts are
-retried up to the spec's ``retries``.
+retried up to the spec's ``retries``.  One sweep at a time per folder: the runner holds the
+folder's lock (:class:`~skillworks.runs.RunFolder`) for the whole run, so a second sweep
+started into it is refused at once (:class:`~skillworks.runs.RunFolderLocked`).
 """
 
 from __future__ import annotations
@@ -51,7 +53,11 @@ class Sweep:
         run executed now (overhead = the worker's time outside ``run()`` plus the runner's
         handling of the result).
         """
-        folder = RunFolder(self.out, self.spec.to_dict(), tensorboard=False)  # refuses another spec
+        # refuses another spec, and (lock on <out>/.lock, held until the end) a second sweep into this folder
+        with RunFolder(self.out, self.spec.to_dict(), tensorboard=False):
+            return self._run()
+
+    def _run(self) -> dict[str, Any]:
         self._write_sweep_id()
         results = CsvLog(self.out / "results.csv")
         failures = CsvLog(self.out / "failures.csv")
@@ -68,7 +74,6 @@ class Sweep:
         if todo:
             self._loop(todo, results, failures, previous, failed, done, overhead)
         summary = summarize(self.out)
-        folder.close()
         return {"finished": len(done), "total": len(self.configs), "failed": sorted(failed),
                 "errors": failed, "summary": summary, "timings": overhead}
 

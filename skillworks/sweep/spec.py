@@ -5,7 +5,7 @@ dataclass (found as the annotation of ``run``'s first parameter, else the module
 ``CONFIG`` attribute, else its single ``*Config`` dataclass). A sweep file (JSON or TOML)
 names the example, base overrides, the variants and the seeds::
 
-    example = "hallway"            # skillworks.experiments.hallway; or "package.module[:function]"
+    example = "hallway"            # a registered experiment (EXPERIMENTS); or explicit "package.module:function"
     seeds = 10                     # range(10); or an explicit list [0, 1, 7]
     seed_field = "seed"            # config field that receives the seed (default "seed")
     retries = 2                    # extra attempts for a run that raises (default 2)
@@ -20,6 +20,18 @@ names the example, base overrides, the variants and the seeds::
 
 Every key is checked against the config dataclass (unknown field, wrong type, and the
 dataclass's own ``__post_init__`` checks) before anything runs.
+
+What may run: ``example`` is either a name registered in :data:`EXPERIMENTS` (see
+:func:`register_experiment`) or the explicit form ``"package.module:function"`` — which
+imports that module (running its top-level code) on purpose.  Anything else (a bare module
+name such as ``"this"``, ``"package.module"`` without ``:function``) is a
+:class:`SweepConfigError` naming the registered experiments, raised before any import.
+
+Names: variant names and the sweep ``name`` are 1–64 characters of the safe set
+``A-Z a-z 0-9 _ . + -``, starting with a letter or digit (so no whitespace, no control
+characters, no path separators: a variant names a folder).  They are identifiers, kept as
+strings end to end (``"01"`` and ``"1"`` are different variants).  Seeds are ints ≥ 0, and
+so is every ``seed`` field of a variant's config.
 
 This module holds the spec (:class:`SweepSpec`, :func:`load_spec`) and its checks against
 the experiment's config (:func:`resolve_example`, :func:`build_config`).
@@ -40,9 +52,47 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-__all__ = ["SweepConfigError", "SweepSpec", "load_spec", "resolve_example", "build_config", "init_fields"]
+__all__ = ["SweepConfigError", "SweepSpec", "EXPERIMENTS", "register_experiment", "load_spec", "resolve_example",
+           "build_config", "init_fields", "check_name"]
 
-_NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.+-]*$")
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
+NAME_RULE = "1-64 characters of A-Z a-z 0-9 _ . + -, starting with a letter or digit"
+_TARGET = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
+
+EXPERIMENTS: dict[str, str | Callable[..., dict]] = {
+    "hallway": "skillworks.experiments.hallway:run",
+    "hallway_continuous": "skillworks.experiments.hallway_continuous:run",
+    "kitchen": "skillworks.experiments.kitchen:run",
+    "option_critic": "skillworks.experiments.option_critic:run",
+    "option_learning": "skillworks.experiments.option_learning:run",
+    "course": "skillworks.experiments.course:run",
+    "ablations.hallway": "skillworks.experiments.ablations:hallway",
+    "ablations.prediction": "skillworks.experiments.ablations:prediction",
+    "ablations.kitchen": "skillworks.experiments.ablations:kitchen",
+}
+"""Registered experiments a sweep file may name: name → ``"module:function"`` (imported when used) or the callable."""
+
+
+def register_experiment(name: str, run: str | Callable[..., dict]) -> None:
+    """Register ``run`` (a ``"module:function"`` string or a callable ``run(config, run_dir) -> dict``) as ``name``."""
+    check_name("experiment name", name)
+    if not (callable(run) or (isinstance(run, str) and _TARGET.fullmatch(run))):
+        raise SweepConfigError(f"register_experiment({name!r}): run must be a callable or 'module:function', "
+                               f"got {run!r}")
+    EXPERIMENTS[name] = run
+
+
+def check_name(what: str, name: Any) -> str:
+    """``name`` if it is a safe identifier (:data:`NAME_RULE`), else a SweepConfigError naming ``what``."""
+    if not isinstance(name, str) or not _NAME.fullmatch(name):
+        raise SweepConfigError(f"{what} {name!r} is not allowed: use {NAME_RULE} "
+                               "(no whitespace or control characters; it names a folder)")
+    return name
+
+
+def _check_seed(where: str, seed: Any) -> None:
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise SweepConfigError(f"{where} = {seed!r}: a seed must be an int ≥ 0")
 _SPEC_KEYS = {"example", "seeds", "variants", "base", "seed_field", "retries", "name"}
 
 
@@ -52,24 +102,32 @@ class SweepConfigError(ValueError):
 
 # --------------------------------------------------------------------------- experiments
 
+def check_example(name: Any, where: str = "example") -> str:
+    """``name`` if it may run (registered, or explicit ``module:function``); else SweepConfigError — no import."""
+    if isinstance(name, str) and (name in EXPERIMENTS or _TARGET.fullmatch(name)):
+        return name
+    raise SweepConfigError(f"{where} {name!r} is not allowed: name a registered experiment "
+                           f"({', '.join(sorted(EXPERIMENTS))}) or give 'package.module:function' explicitly")
+
+
 def resolve_example(name: str) -> tuple[Callable[..., dict], type]:
-    """``(run, ConfigClass)`` of an example: ``"hallway"`` → ``skillworks.experiments.hallway``; ``"pkg.mod[:fn]"``."""
-    module_name, _, func_name = name.partition(":")
-    candidates = [module_name] if "." in module_name else [f"skillworks.experiments.{module_name}", module_name]
-    module = None
-    for candidate in candidates:
+    """``(run, ConfigClass)`` of an example: a registered name (:data:`EXPERIMENTS`) or ``"pkg.mod:fn"``."""
+    target = EXPERIMENTS.get(check_example(name), name)
+    if callable(target):
+        run = target
+        module = importlib.import_module(run.__module__)
+        func_name = getattr(run, "__name__", "run")
+    else:
+        module_name, _, func_name = target.partition(":")
         try:
-            module = importlib.import_module(candidate)
-            break
+            module = importlib.import_module(module_name)
         except ModuleNotFoundError as e:
-            if e.name != candidate and not candidate.startswith(f"{e.name}."):
+            if e.name != module_name and not module_name.startswith(f"{e.name}."):
                 raise
-    if module is None:
-        raise SweepConfigError(f"unknown example {name!r}: no module {' or '.join(candidates)}")
-    func_name = func_name or "run"
-    run = getattr(module, func_name, None)
-    if not callable(run):
-        raise SweepConfigError(f"example {name!r}: module {module.__name__} has no function {func_name}()")
+            raise SweepConfigError(f"unknown example {name!r}: no module {module_name}") from None
+        run = getattr(module, func_name, None)
+        if not callable(run):
+            raise SweepConfigError(f"example {name!r}: module {module.__name__} has no function {func_name}()")
     config_cls = _config_class(module, run)
     if config_cls is None:
         raise SweepConfigError(f"example {name!r}: cannot find its config dataclass (annotate the first "
@@ -194,6 +252,8 @@ def build_config(config_cls: type, overrides: dict[str, Any], where: str) -> Any
             raise SweepConfigError(f"{where}: unknown key {key!r} for {config_cls.__name__}{hint}; "
                                    f"fields are {sorted(fields)}")
         values[key] = _coerce(value, hints.get(key, Any), f"{where}.{key}")
+        if key == "seed" or key.endswith("_seed"):
+            _check_seed(f"{where}.{key}", values[key])
     try:
         return config_cls(**values)
     except (TypeError, ValueError) as e:
@@ -223,8 +283,7 @@ class SweepSpec:
         for key in ("example", "variants", "seeds"):
             if key not in data:
                 raise SweepConfigError(f"{source}: missing {key!r}")
-        if not isinstance(data["example"], str) or not data["example"]:
-            raise SweepConfigError(f"{source}: 'example' must be a module name string")
+        check_example(data["example"], f"{source}: example")
         seeds = data["seeds"]
         if isinstance(seeds, int) and not isinstance(seeds, bool):
             if seeds < 1:
@@ -234,15 +293,15 @@ class SweepSpec:
                 or not all(isinstance(s, int) and not isinstance(s, bool) for s in seeds)):
             raise SweepConfigError(f"{source}: 'seeds' must be a positive int or a non-empty list of ints, "
                                    f"got {data['seeds']!r}")
+        for i, seed in enumerate(seeds):
+            _check_seed(f"{source}: seeds[{i}]", seed)
         if len(set(seeds)) != len(seeds):
             raise SweepConfigError(f"{source}: 'seeds' lists a seed twice: {seeds}")
         variants = data["variants"]
         if not isinstance(variants, dict) or not variants:
             raise SweepConfigError(f"{source}: 'variants' must be a non-empty table of name → overrides")
         for vname, overrides in variants.items():
-            if not _NAME.match(vname):
-                raise SweepConfigError(f"{source}: variant name {vname!r} must match {_NAME.pattern} "
-                                       "(it names a folder)")
+            check_name(f"{source}: variant name", vname)
             if not isinstance(overrides, dict):
                 raise SweepConfigError(f"{source}: variant {vname!r} must be a table of overrides, "
                                        f"got {type(overrides).__name__}")
@@ -253,11 +312,11 @@ class SweepSpec:
         if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
             raise SweepConfigError(f"{source}: 'retries' must be an int ≥ 0, got {retries!r}")
         seed_field = data.get("seed_field", "seed")
-        if not isinstance(seed_field, str):
-            raise SweepConfigError(f"{source}: 'seed_field' must be a string")
+        if not isinstance(seed_field, str) or not seed_field.isidentifier():
+            raise SweepConfigError(f"{source}: 'seed_field' = {seed_field!r} must be a config field name")
         name = data.get("name")
-        if name is not None and (not isinstance(name, str) or not _NAME.match(name)):
-            raise SweepConfigError(f"{source}: 'name' must match {_NAME.pattern}, got {name!r}")
+        if name is not None:
+            check_name(f"{source}: sweep name", name)
         return cls(example=data["example"], variants={k: dict(v) for k, v in variants.items()},
                    seeds=list(seeds), base=dict(base), seed_field=seed_field, retries=retries, name=name)
 
@@ -278,6 +337,7 @@ class SweepSpec:
             merged = {**self.base, **overrides}
             build_config(config_cls, merged, f"variants.{vname}")
             for seed in self.seeds:
+                _check_seed(f"variants.{vname}.{self.seed_field}", seed)
                 out[(vname, seed)] = build_config(config_cls, {**merged, self.seed_field: seed},
                                                   f"variants.{vname}")
         return out

@@ -11,7 +11,6 @@ import inspect
 import json
 import os
 import shutil
-import signal
 import sys
 import tempfile
 import time
@@ -23,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from ..processes import worker_initializer
 from .spec import resolve_example
 
 __all__ = ["RESERVED", "Task", "execute", "worker_init"]
@@ -60,17 +60,9 @@ def _split_result(result: Any, partial: Path, final: Path) -> tuple[dict[str, An
     return scalars, curves
 
 
-def worker_init() -> None:
-    """Worker set-up: die with the runner (Linux), one thread per library."""
-    if sys.platform.startswith("linux"):
-        try:
-            import ctypes
-
-            ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
-        except OSError:
-            pass
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+def worker_init(parent_pid: int | None = None) -> None:
+    """Worker set-up: end with the runner (:func:`skillworks.processes.worker_initializer`), one thread per library."""
+    worker_initializer(os.getppid() if parent_pid is None else parent_pid)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     if "torch" in sys.modules:
         sys.modules["torch"].set_num_threads(1)
