@@ -97,7 +97,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .execution import DEFAULT_MAX_OPTION_STEPS, run_option
+from .execution import DEFAULT_MAX_OPTION_STEPS, check_gamma, run_option
 from .option import Option, initiation_masks
 from .transition import Transition
 
@@ -117,8 +117,7 @@ class OptionsEnv(gym.Env):
         for i, o in enumerate(options):
             if not isinstance(o, Option):
                 raise TypeError(f"options[{i}] is a {type(o).__name__}, not an options.Option")
-        if not 0.0 < gamma <= 1.0:
-            raise ValueError(f"gamma must lie in (0, 1], got {gamma!r}")
+        gamma = check_gamma(gamma)
         if reward not in ("discounted", "sum"):
             raise ValueError(f"reward must be 'discounted' or 'sum', got {reward!r}")
         if invalid_action not in ("ignore", "raise"):

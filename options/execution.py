@@ -40,6 +40,21 @@ DEFAULT_MAX_OPTION_STEPS = 10_000
 """The default safety cap on one execution of an option, in primitive steps."""
 
 
+def check_gamma(gamma: Any, who: str = "gamma") -> float:
+    """``gamma`` as a float; :class:`ValueError` unless it is a finite real number in ``(0, 1]``.
+
+    The one check of a discount, shared by :func:`run_option` and :class:`options.env.OptionsEnv`.
+    bool, complex, strings and NaN are refused.
+    """
+    if type(gamma) is float and 0.0 < gamma <= 1.0:  # the common case, without further cost
+        return gamma
+    if isinstance(gamma, (int, float, np.integer, np.floating)) and not isinstance(gamma, (bool, np.bool_)):
+        g = float(gamma)
+        if 0.0 < g <= 1.0:  # NaN fails both comparisons
+            return g
+    raise ValueError(f"{who} must be a finite number in (0, 1], got {gamma!r}")
+
+
 def _positive_int(value: Any) -> bool:
     return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
 
@@ -90,6 +105,8 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
     for name, value in (("max_steps", max_steps), ("max_option_steps", max_option_steps)):
         if value is not None and not (type(value) is int and value >= 1) and not _positive_int(value):
             raise ValueError(f"option {option.name!r}: {name} must be a positive integer or None, got {value!r}")
+    if type(gamma) is not float or not 0.0 < gamma <= 1.0:
+        gamma = check_gamma(gamma)
     if _depth > 64:
         raise RecursionError(f"option {option.name!r}: options calling options nested deeper than 64")
     option.check_initiation(obs)

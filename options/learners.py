@@ -35,7 +35,7 @@ from . import checkpoint
 from .smdp import OptionLearner
 from .transition import Transition
 
-__all__ = ["EpsilonGreedy", "Softmax", "greedy", "TabularConfig", "QLearning", "SARSA", "LinearConfig",
+__all__ = ["EpsilonGreedy", "Softmax", "greedy", "check_mask", "TabularConfig", "QLearning", "SARSA", "LinearConfig",
            "LinearQLearning"]
 
 
@@ -92,7 +92,7 @@ class Softmax:
 def greedy(q: np.ndarray, mask: np.ndarray | None, rng: np.random.Generator | None = None) -> int:
     """``argmax`` over available entries; ties broken by ``rng`` (lowest index without one)."""
     if mask is not None:
-        q = np.where(mask, q, -np.inf)
+        q = np.where(check_mask(mask, len(q)), q, -np.inf)
     top = q.max()
     if top == -np.inf and mask is not None:
         _allowed(q, mask)  # raises if nothing may start here
@@ -102,10 +102,34 @@ def greedy(q: np.ndarray, mask: np.ndarray | None, rng: np.random.Generator | No
     return int(best[rng.integers(len(best))])
 
 
+_BOOL = np.dtype(bool)
+
+
+def check_mask(mask: Any, n: int) -> np.ndarray | None:
+    """The one check of an initiation mask: ``None``, or a boolean array of shape ``(n,)``.
+
+    Every selection rule (:class:`EpsilonGreedy`, :class:`Softmax`, :func:`greedy`), the
+    learners' ``act``/``predict``/``value`` and :class:`options.gradient.SoftmaxOptionPolicy`
+    pass their masks through here, so a mask of the wrong shape is never broadcast and a
+    mask of 0/1 integers or floats is never read as indices or truth values.
+    """
+    if mask is None:
+        return None
+    if type(mask) is np.ndarray and mask.dtype is _BOOL and mask.shape == (n,):  # the hot path
+        return mask
+    if type(mask) is not np.ndarray:
+        mask = np.asarray(mask)
+    if mask.dtype != np.bool_:
+        raise ValueError(f"mask must be a boolean array (dtype bool), got dtype {mask.dtype}")
+    if mask.shape != (n,):
+        raise ValueError(f"mask has shape {mask.shape}, expected ({n},)")
+    return mask
+
+
 def _allowed(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     if mask is None:
         return np.arange(len(q))
-    allowed = np.flatnonzero(mask)
+    allowed = np.flatnonzero(check_mask(mask, len(q)))
     if len(allowed) == 0:
         raise ValueError("no option may start in this state (the initiation mask is all False)")
     return allowed
@@ -168,7 +192,7 @@ class _TabularQ(OptionLearner):
     def value(self, obs: Any, mask: np.ndarray | None = None) -> float:
         """``max_{o ∈ O(s)} Q(s, o)``."""
         row = self.q_values(obs)
-        return float(row.max() if mask is None else np.where(mask, row, -np.inf).max())
+        return float(row.max() if mask is None else np.where(check_mask(mask, len(row)), row, -np.inf).max())
 
     def _index(self, obs: Any) -> int:
         s = int(obs)
@@ -191,14 +215,14 @@ class _TabularQ(OptionLearner):
     @classmethod
     def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> _TabularQ:
         cfg = dict(config)
-        klass = {"QLearning": QLearning, "SARSA": SARSA}.get(cfg.pop("class"))
+        klass = {"QLearning": QLearning, "SARSA": SARSA}.get(cfg.pop("class", None))
         if klass is None or not issubclass(klass, cls):
             raise checkpoint.CheckpointError(f"the checkpoint holds a learner that is not a {cls.__name__}")
+        shape = (checkpoint.size(cfg, "n_states"), checkpoint.size(cfg, "n_actions"))
+        q = checkpoint.table(arrays, "q", shape)              # checked before the learner is built
         selection = _selection_from_config(cfg.pop("selection"))
         learner = klass(**cfg, selection=selection)
-        if arrays.get("q") is None or arrays["q"].shape != learner.q.shape:
-            raise checkpoint.CheckpointError("Q table missing or of the wrong shape")
-        learner.q = arrays["q"].astype(float)
+        learner.q = q
         return learner
 
 
@@ -330,10 +354,8 @@ class LinearQLearning(_TabularQ):
         if features is None:
             raise checkpoint.CheckpointError("a linear learner needs features= (the feature function is code)")
         cfg = dict(config)
+        w = checkpoint.table(arrays, "weights", (checkpoint.size(cfg, "n_features"), checkpoint.size(cfg, "n_actions")))
         selection = _selection_from_config(cfg.pop("selection"))
         learner = cls(features, **cfg, selection=selection)
-        w = arrays.get("weights")
-        if w is None or w.shape != learner.weights.shape:
-            raise checkpoint.CheckpointError("weights missing or of the wrong shape")
-        learner.weights = w.astype(float)
+        learner.weights = w
         return learner

@@ -56,8 +56,11 @@ class Option:
                  termination: Callable[[Any], float] | None = None,
                  time_limit: int | None = None,
                  probabilities: Callable[[Any], np.ndarray] | None = None):
-        if time_limit is not None and (int(time_limit) != time_limit or time_limit < 1):
-            raise ValueError(f"option {name!r}: time_limit must be a positive integer, got {time_limit!r}")
+        if time_limit is not None and not (type(time_limit) is int and time_limit >= 1):
+            # Python or numpy integers only: bool, NaN, inf, 3.5 and "3" are refused with the same message.
+            if isinstance(time_limit, bool) or not isinstance(time_limit, (int, np.integer)) or time_limit < 1:
+                raise ValueError(f"option {name!r}: time_limit must be a positive integer or None, "
+                                 f"got {time_limit!r}")
         self.name = str(name)
         self._policy = policy
         self._initiation = initiation

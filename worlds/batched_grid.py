@@ -12,14 +12,14 @@ import math
 
 import numpy as np
 
-from .grid_model import CellSpec, init_model, slip_thresholds
+from .grid_model import CellSpec, LazyExactModel, init_model, slip_thresholds
 from .layout import MOVES, Layout
 from .layouts import FOUR_ROOMS, G1, START
 
 __all__ = ["BatchedGridWorld"]
 
 
-class BatchedGridWorld:
+class BatchedGridWorld(LazyExactModel):
     """``n_envs`` independent copies of :class:`~worlds.grid.GridWorld` stepped together with numpy.
 
     Same arguments, dynamics and model arrays (``next_state``, ``P``, ``R``,

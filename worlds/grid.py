@@ -46,7 +46,9 @@ attribute       dtype, shape            meaning
 ==============  ======================  ==========================================
 ``next_state``  int64 ``[n, 4]``        cell reached by move ``a`` from ``s``
                                         (layout geometry; the goal not absorbing)
-``P``           float64 ``[n, 4, n]``   ``P[s, a, s']``; ``P[goal, a, goal] = 1``
+``P``           float64 ``[n, 4, n]``   ``P[s, a, s']``; ``P[goal, a, goal] = 1``;
+                                        built on first access (``8·4·n²`` bytes)
+``P_sparse``    csr ``[4 n, n]``        the same, row ``4 s + a``, O(n) memory
 ``R``           float64 ``[n, 4]``      expected reward ``Σ_s' P[s,a,s'] r(s')``;
                                         ``R[goal, a] = 0``
 ``terminal``    bool ``[n]``            True at the goal
@@ -116,7 +118,8 @@ import gymnasium as gym
 import numpy as np
 
 from .batched_grid import BatchedGridWorld
-from .grid_model import CellSpec, init_model, resolve_cell, slip_model, slip_thresholds, successor_table
+from .grid_model import (CellSpec, LazyExactModel, init_model, resolve_cell, slip_model, slip_thresholds,
+                         successor_table)
 from .layout import MOVES, Cell, Layout
 from .layouts import FOUR_ROOMS, G1, START
 
@@ -256,7 +259,7 @@ def draw_grid(
 
 
 # --------------------------------------------------------------------------- single env
-class GridWorld(gym.Env):
+class GridWorld(LazyExactModel, gym.Env):
     """Four-room style gridworld with slippery moves; see the module docstring for the reference."""
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
@@ -323,11 +326,17 @@ class GridWorld(gym.Env):
             self._slips = self._draw_slips()
             k = next(self._slips)
         s = self._s
+        if type(action) is not int:  # bool, float and complex equal 0..3 as dict keys: refuse them here
+            action = self._action(action)
         try:
             nxt = self._table[s][action][k]
         except (KeyError, TypeError):
             raise self._bad_step(action) from None
         self._s = nxt
+        if self._limit < 0:  # no truncation: skip the step counter (pays for the action check above)
+            if nxt == self.goal:
+                return nxt, (0.0 if s == nxt else self.goal_reward), True, False, {}
+            return nxt, self.step_reward, False, False, {}
         left = self._left - 1
         self._left = left
         if nxt == self.goal:
@@ -340,10 +349,17 @@ class GridWorld(gym.Env):
         u = self.np_random.random(_BLOCK)
         return iter(((u >= t1).astype(np.int64) + (u >= t2) + (u >= t3)).tolist())
 
+    def _action(self, action) -> int:
+        """A numpy integer as a Python int; anything else that is not an int (bool, float, complex) raises."""
+        if isinstance(action, np.integer):
+            return int(action)
+        raise self._bad_step(action)
+
     def _bad_step(self, action) -> Exception:
         if self._s is None:
             return RuntimeError("call reset() before step()")
-        return ValueError(f"action must be an integer in 0..{len(MOVES) - 1}, got {action!r}")
+        return ValueError(f"action must be an integer in 0..{len(MOVES) - 1} (int or numpy integer, not bool "
+                          f"or float), got {action!r} of type {type(action).__name__}")
 
     @property
     def cell(self) -> Cell:

@@ -10,8 +10,10 @@ row-major order) and the moves of :data:`~worlds.layout.MOVES`:
   ``P[s, a, s'] = (1 − slip) · δ(next_state[s, a]) + Σ_{b ≠ a} (slip / 3) · δ(next_state[s, b])``,
   with every terminal ``s`` absorbing (``P[s, a, s] = 1``).
 * :func:`init_model` — sets an env's arguments, spaces and the arrays ``next_state``,
-  ``P``, ``terminal`` (True at the goal) and ``R[s, a] = Σ_s' P[s, a, s'] r(s')``
-  (``R[goal, a] = 0``), where ``r(s') = goal_reward`` at the goal, else ``step_reward``.
+  ``terminal`` (True at the goal) and ``R[s, a] = Σ_s' P[s, a, s'] r(s')``
+  (``R[goal, a] = 0``), where ``r(s') = goal_reward`` at the goal, else ``step_reward``,
+  all in O(cells) time and memory.  ``P`` itself is built only when read
+  (:class:`LazyExactModel`: dense ``env.P``, or ``env.P_sparse``, see :func:`sparse_slip_model`).
 * :func:`slip_thresholds` — a uniform ``u`` gives the slip offset
   ``k = [u ≥ 1 − slip] + [u ≥ 1 − 2 slip / 3] + [u ≥ 1 − slip / 3]``; the executed move is
   ``(a + k) mod 4``, which is the slip model above.
@@ -21,13 +23,13 @@ from __future__ import annotations
 
 import math
 
-import networkx as nx
 import numpy as np
 from gymnasium import spaces
 
 from .layout import MOVES, Cell, Layout, LayoutError
 
-__all__ = ["CellSpec", "resolve_cell", "successor_table", "slip_model", "slip_thresholds", "init_model"]
+__all__ = ["CellSpec", "resolve_cell", "successor_table", "slip_model", "sparse_slip_model", "LazyExactModel",
+           "slip_thresholds", "init_model"]
 
 CellSpec = Cell | str | int
 """A cell given as ``(row, col)``, a layout letter or a cell index."""
@@ -69,13 +71,72 @@ def _check_horizon(max_episode_steps: int | None) -> int | None:
 
 
 def successor_table(layout: Layout) -> np.ndarray:
-    """``next_state[s, a]``: index of the cell reached by move ``a`` from cell ``s`` (wall = stay)."""
-    index = layout.index
-    out = np.empty((layout.n_cells, len(MOVES)), dtype=np.int64)
-    for s, (r, c) in enumerate(layout.cells):
-        for a, (dr, dc) in enumerate(MOVES):
-            out[s, a] = index.get((r + dr, c + dc), s)
+    """``next_state[s, a]``: index of the cell reached by move ``a`` from cell ``s`` (wall = stay).
+
+    Vectorised: O(cells) numpy work on a padded index image of the map.
+    """
+    n = layout.n_cells
+    rows, cols = layout.cell_arrays
+    ids = np.full((layout.height + 2, layout.width + 2), -1, dtype=np.int64)
+    ids[rows + 1, cols + 1] = np.arange(n)
+    out = np.empty((n, len(MOVES)), dtype=np.int64)
+    own = np.arange(n)
+    for a, (dr, dc) in enumerate(MOVES):
+        to = ids[rows + 1 + dr, cols + 1 + dc]
+        out[:, a] = np.where(to >= 0, to, own)
     return out
+
+
+def sparse_slip_model(next_state: np.ndarray, terminal: np.ndarray, slip: float):
+    """:func:`slip_model` as a ``scipy.sparse.csr_array`` of shape ``(n·4, n)``, row ``4 s + a``.
+
+    At most four non-zeros per row (duplicates summed in move order), so O(cells) memory.
+    """
+    from scipy import sparse
+
+    n, n_actions = next_state.shape
+    rows = np.arange(n * n_actions).reshape(n, n_actions)
+    r_idx, c_idx, vals = [], [], []
+    live = ~np.asarray(terminal, bool)
+    for a in range(n_actions):
+        for b in range(n_actions):
+            r_idx.append(rows[live, a])
+            c_idx.append(next_state[live, b])
+            vals.append(np.full(int(live.sum()), (1.0 - slip) if a == b else slip / (n_actions - 1)))
+    goals = np.flatnonzero(terminal)
+    r_idx.append(rows[goals].reshape(-1))
+    c_idx.append(np.repeat(goals, n_actions))
+    vals.append(np.ones(goals.size * n_actions))
+    coo = sparse.coo_array((np.concatenate(vals), (np.concatenate(r_idx), np.concatenate(c_idx))),
+                           shape=(n * n_actions, n))
+    out = coo.tocsr()
+    out.sum_duplicates()
+    out.sort_indices()
+    return out
+
+
+class LazyExactModel:
+    """Mixin of the grid envs: the dense ``P[s, a, s']`` is built on first access only.
+
+    ``P`` takes ``8 · 4 · n²`` bytes (104 cells: 0.35 MB; 14 400 cells: 6.6 GB), so it is
+    never built by the constructor; ``P_sparse`` is the same model in O(n) memory.
+    """
+
+    @property
+    def P(self) -> np.ndarray:
+        """float64 ``[n, 4, n]``, built (and cached) on first access; see :func:`slip_model`."""
+        P = self.__dict__.get("_P_dense")
+        if P is None:
+            P = self.__dict__["_P_dense"] = slip_model(self.next_state, self.terminal, self.slip)
+        return P
+
+    @property
+    def P_sparse(self):
+        """``scipy.sparse.csr_array`` ``(n·4, n)``, row ``4 s + a``; see :func:`sparse_slip_model`."""
+        P = self.__dict__.get("_P_sparse")
+        if P is None:
+            P = self.__dict__["_P_sparse"] = sparse_slip_model(self.next_state, self.terminal, self.slip)
+        return P
 
 
 def slip_model(next_state: np.ndarray, terminal: np.ndarray, slip: float) -> np.ndarray:
@@ -92,6 +153,35 @@ def slip_model(next_state: np.ndarray, terminal: np.ndarray, slip: float) -> np.
     return P
 
 
+def _expected_reward(next_state: np.ndarray, terminal: np.ndarray, slip: float, reward_to: np.ndarray) -> np.ndarray:
+    """``R[s, a] = Σ_s' P[s, a, s'] r(s')`` from the successor table in O(cells), without the dense ``P``.
+
+    As :func:`slip_model` does, probabilities landing in the same cell are summed first (in move
+    order); the sum over the distinct successors then runs in increasing ``s'``.  numpy only (no
+    scipy import on the env's construction path).  Terminal rows are the caller's to zero.
+    """
+    n, n_actions = next_state.shape
+    same = next_state[:, :, None] == next_state[:, None, :]  # [s, b', b]
+    earlier = np.triu(np.ones((n_actions, n_actions), bool), 1)  # [b', b]: b' < b
+    first = ~np.any(earlier[None] & same, axis=1)  # [s, b]: no earlier move lands where b does
+    order = np.argsort(next_state, axis=1, kind="stable")
+    rows = np.arange(n)
+    landed = reward_to[next_state]  # [s, b]
+    R = np.zeros((n, n_actions))
+    for a in range(n_actions):
+        p = np.full(n_actions, slip / (n_actions - 1))
+        p[a] = 1.0 - slip
+        merged = np.zeros((n, n_actions))
+        for b2 in range(n_actions):  # accumulate in move order onto every b landing in the same cell
+            merged += same[:, b2, :] * p[b2]
+        total = np.zeros(n)
+        for j in range(n_actions):
+            b = order[:, j]
+            total += np.where(first[rows, b], merged[rows, b] * landed[rows, b], 0.0)
+        R[:, a] = total
+    return R
+
+
 def slip_thresholds(slip: float) -> tuple[float, float, float]:
     """Uniform ``u`` maps to slip offset ``(u ≥ t1) + (u ≥ t2) + (u ≥ t3)``: 0 w.p. 1 − slip, 1..3 w.p. slip/3."""
     return 1.0 - slip, 1.0 - slip * 2.0 / 3.0, 1.0 - slip / 3.0
@@ -100,10 +190,13 @@ def slip_thresholds(slip: float) -> tuple[float, float, float]:
 def _resolve_start_goal(layout: Layout, start, goal) -> tuple[Cell, Cell | None]:
     goal_cell = resolve_cell(layout, goal, "goal")
     if start is None:
-        connected = nx.node_connected_component(layout.graph, goal_cell)
-        for cell in layout.cells:
-            if cell not in connected:
-                layout.check_reachable(cell, goal_cell)
+        if layout.n_cells < 2:
+            line, col = layout.where(goal_cell)
+            raise LayoutError("start=None needs a free cell other than the goal to start from", line, col)
+        # The first cell (in index order) outside the goal's component names the error.
+        apart = np.flatnonzero(layout.component != layout.component[layout.index[goal_cell]])
+        if apart.size:
+            layout.check_reachable(layout.cells[int(apart[0])], goal_cell)
         return goal_cell, None
     start_cell = resolve_cell(layout, start, "start")
     if start_cell == goal_cell:
@@ -134,9 +227,9 @@ def init_model(env, layout, start, goal, slip, goal_reward, step_reward, max_epi
     env.terminal = np.zeros(n, dtype=bool)
     env.terminal[env.goal] = True
     env.next_state = successor_table(layout)
-    env.P = slip_model(env.next_state, env.terminal, env.slip)
+    # env.P is built lazily (LazyExactModel); R needs only the successor table.
     reward_to = np.full(n, env.step_reward)
     reward_to[env.goal] = env.goal_reward
-    env.R = env.P @ reward_to
+    env.R = _expected_reward(env.next_state, env.terminal, env.slip, reward_to)
     env.R[env.terminal] = 0.0
     return reward_to
