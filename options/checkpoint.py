@@ -16,6 +16,8 @@ module (it is the format the shared estimators are saved in).
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import math
 import os
@@ -204,19 +206,48 @@ def _read_members(path: Path, max_bytes: int, max_total_bytes: int, max_ratio: f
     return arrays
 
 
+_LIMITS: contextvars.ContextVar[dict[str, float]] = contextvars.ContextVar(
+    "checkpoint_limits", default={"max_bytes": MAX_BYTES, "max_total_bytes": MAX_TOTAL_BYTES,
+                                  "max_ratio": MAX_RATIO, "max_members": MAX_MEMBERS})
+
+
+@contextlib.contextmanager
+def limits(**raised: float):
+    """Raise the load limits of :func:`load` for every load inside the block — also the loads that
+    classes make (``QLearning.load``, ``DMP.load``, …), which take no limit arguments of their own::
+
+        with checkpoint.limits(max_bytes=2**31, max_total_bytes=2**32):
+            learner = QLearning.load("big.npz")
+    """
+    unknown = sorted(set(raised) - set(_LIMITS.get()))
+    if unknown:
+        raise TypeError(f"unknown checkpoint limit(s) {unknown}; the limits are {sorted(_LIMITS.get())}")
+    token = _LIMITS.set(_LIMITS.get() | raised)
+    try:
+        yield
+    finally:
+        _LIMITS.reset(token)
+
+
 def load(path: str | os.PathLike, kind: str | None = None, versions: tuple[int, ...] | None = None, *,
-         max_bytes: int = MAX_BYTES, max_total_bytes: int = MAX_TOTAL_BYTES, max_ratio: float = MAX_RATIO,
-         max_members: int = MAX_MEMBERS) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+         max_bytes: int | None = None, max_total_bytes: int | None = None, max_ratio: float | None = None,
+         max_members: int | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Read a checkpoint; return ``(meta, arrays)``.
 
     Before any array data is read, the zip directory and every ``.npy`` header are checked:
     each array must be real numeric (bool, integer, float; never object, complex, string or
     datetime) and declare at most ``max_bytes`` (all together ``max_total_bytes``); a compressed
-    member may not inflate by more than ``max_ratio``; at most ``max_members`` members.
+    member may not inflate by more than ``max_ratio``; at most ``max_members`` members.  A limit
+    left ``None`` is the module default (:data:`MAX_BYTES`, …) or the one :func:`limits` raised.
 
     Raises :class:`CheckpointError` if the file is not a Skillworks checkpoint, is corrupted,
     carries a pickle, exceeds a limit, is of another ``kind``, or of a version not in ``versions``.
     """
+    active = _LIMITS.get()
+    max_bytes = active["max_bytes"] if max_bytes is None else max_bytes
+    max_total_bytes = active["max_total_bytes"] if max_total_bytes is None else max_total_bytes
+    max_ratio = active["max_ratio"] if max_ratio is None else max_ratio
+    max_members = active["max_members"] if max_members is None else max_members
     path = Path(path)
     if not path.exists() and path.with_name(path.name + ".npz").exists():
         path = path.with_name(path.name + ".npz")

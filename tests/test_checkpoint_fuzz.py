@@ -244,6 +244,20 @@ def test_limits_are_arguments_a_caller_can_raise(tmp_path):
     assert checkpoint.load(path)[1]["a"].shape == (1000,)
 
 
+def test_class_loaders_take_limits_raised_by_the_context_manager(tmp_path):
+    """``QLearning.load`` takes no limit arguments: ``checkpoint.limits`` lowers or raises them for it."""
+    path = QLearning(3000, 12, seed=0).save(tmp_path / "q")             # a 288,000-byte table
+    with checkpoint.limits(max_bytes=100_000):
+        with pytest.raises(CheckpointError, match="max_bytes"):
+            QLearning.load(path)
+    assert QLearning.load(path).q.shape == (3000, 12)                   # the defaults are back after the block
+    with checkpoint.limits(max_bytes=100_000), checkpoint.limits(max_bytes=10**6):
+        assert QLearning.load(path).q.shape == (3000, 12)               # the innermost block wins
+    with pytest.raises(TypeError, match="unknown checkpoint limit"):
+        with checkpoint.limits(max_size=1):
+            pass
+
+
 @pytest.mark.parametrize("field, value", [("version", True), ("version", 2.0), ("format", True), ("format", "1")])
 def test_version_and_format_must_be_integers_not_bools(tmp_path, field, value):
     doc = {"format": 1, "kind": "learner.tabular_q", "version": 2, "config": _q_config()} | {field: value}
