@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import difflib
 import importlib
+import os
 import sys
 from typing import Callable
 
@@ -104,7 +105,12 @@ def main(argv: list[str] | None = None) -> int:
     except CommandUnavailable as e:
         print(f"skillworks {command}: error: {e}", file=sys.stderr)
         return 2
-    code = fn(rest)
+    try:
+        code = fn(rest)
+    except BrokenPipeError:
+        # the reader went away (``skillworks ablate --list | head``): stop quietly, as Unix tools do
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     return code if isinstance(code, int) else 0
 
 

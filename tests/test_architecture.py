@@ -136,7 +136,7 @@ def test_benchmarks_import_skillworks_not_examples():
 def wheel(tmp_path_factory) -> Path:
     """A wheel built offline from a copy of the source (so nothing is written into the checkout)."""
     src = tmp_path_factory.mktemp("src")
-    for name in ("pyproject.toml", "README.md", *PACKAGES):
+    for name in ("pyproject.toml", "README.md", "LICENSE", *PACKAGES):
         if (ROOT / name).is_dir():
             shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
         else:
@@ -159,6 +159,18 @@ def test_wheel_holds_the_four_packages_and_the_trained_skills(wheel):
     assert {"skillworks/sweep/__init__.py", "skillworks/experiments/hallway.py", "skills/trained/__init__.py"} <= set(names)
     entry = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     assert "skillworks = skillworks.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
+
+
+@pytest.mark.slow
+def test_wheel_ships_the_license_and_the_typed_markers(wheel):
+    names = set(zipfile.ZipFile(wheel).namelist())
+    assert {f"{package}/py.typed" for package in PACKAGES} <= names
+    (license_file,) = [n for n in names if n.split("/")[0].endswith(".dist-info") and n.endswith("/LICENSE")]
+    assert "Copyright (c) 2026 the Skillworks authors" in zipfile.ZipFile(wheel).read(license_file).decode()
+    metadata_file = next(n for n in names if n.endswith(".dist-info/METADATA"))
+    metadata = zipfile.ZipFile(wheel).read(metadata_file).decode()
+    assert "License-Expression: MIT" in metadata and "License-File: LICENSE" in metadata
+    assert "Requires-Python: >=3.11" in metadata and "Classifier: Typing :: Typed" in metadata
 
 
 @pytest.mark.slow

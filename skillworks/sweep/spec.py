@@ -323,6 +323,22 @@ class SweepSpec:
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
+    def to_toml(self, header: str | None = None) -> str:
+        """The spec as a TOML sweep file (written by ``tomli_w``; ``load_spec`` reads it back to an equal spec).
+
+        ``header`` becomes a leading ``#`` comment line; an unset ``name`` is left out (TOML has no null).
+        """
+        import tomli_w
+
+        data = {**({"name": self.name} if self.name is not None else {}), "example": self.example,
+                "seeds": list(self.seeds), "seed_field": self.seed_field, "retries": self.retries,
+                "base": dict(self.base), "variants": {k: dict(v) for k, v in self.variants.items()}}
+        try:
+            text = tomli_w.dumps(data)
+        except TypeError as e:
+            raise SweepConfigError(f"sweep {self.name or self.example!r} has no TOML form: {e}") from None
+        return (f"# {header}\n" if header else "") + text
+
     def configs(self) -> dict[tuple[str, int], Any]:
         """Every (variant, seed) config, validated against the example's dataclass (runs nothing)."""
         _, config_cls = resolve_example(self.example)
