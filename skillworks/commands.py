@@ -2,7 +2,7 @@
 
 A command's flags are the fields of a dataclass, read by `tyro <https://brentyi.github.io/tyro/>`_
 (each field's docstring is its help).  :class:`Command` adds the flags common to the
-experiments — ``--out`` (the run folder) and ``--quiet`` — to an experiment's config, whose
+experiments — ``--out`` (the run folder), ``--quiet`` and ``--no-tensorboard`` — to an experiment's config, whose
 own fields give ``--seed``, ``--seeds`` and the rest.
 
 Every way a command line can be wrong — a value that does not convert, an unknown flag, a
@@ -27,7 +27,7 @@ from typing import Annotated, Any, Callable, Generic, TypeVar
 
 import tyro
 
-from .runs import RunFolderError, default_run_dir
+from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
 
 __all__ = ["UsageError", "Command", "check_ranges", "check_seed", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
            "doc_summary"]
@@ -51,6 +51,8 @@ class Command(Generic[T]):
     """Run folder (default runs/<command>-<time>); an existing one resumes the run it holds."""
     quiet: bool = False
     """No progress bars."""
+    tensorboard: bool = True
+    """Write TensorBoard scalars into the run folder (needs the tensorboard package)."""
 
 
 def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = (),
@@ -184,10 +186,11 @@ def command_main(prog: str, body: Callable[[list[str]], int], argv: list[str] | 
 
 def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[str, Any]],
                     argv: list[str] | None = None, description: str | None = None) -> int:
-    """``skillworks <command>``: parse ``cls``, then ``run(config, out, progress=not quiet)``.
+    """``skillworks <command>``: parse ``cls``, then ``run(config, out, progress=not quiet, tensorboard=...)``.
 
     ``run`` returns its summary with ``run_dir`` and ``seconds``; its ``summary.md`` is
-    printed, then the run folder.  An ``--out`` that holds another config's run is a usage
+    printed, then the run folder (and, when TensorBoard was asked for but not written, why:
+    the folder's ``log.txt``).  An ``--out`` that holds another config's run is a usage
     error (nothing in it is touched).
     """
     prog = f"skillworks {command}"
@@ -196,12 +199,18 @@ def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[st
         args = parse(cls, argv, prog, description)
         out = args.out if args.out is not None else default_run_dir(command)
         try:
-            summary = run(args.config, out, progress=not args.quiet)
+            summary = run(args.config, out, progress=not args.quiet, tensorboard=args.tensorboard)
         except RunFolderError as e:
             raise UsageError(str(e)) from None
         run_dir = Path(summary["run_dir"])
         print((run_dir / "summary.md").read_text(encoding="utf-8"))
         print(f"run folder: {run_dir}  ({summary['seconds']:.1f} s)")
+        if args.tensorboard:
+            note = run_dir / RunFolder.LOG
+            if note.exists() and TENSORBOARD_MISSING in note.read_text(encoding="utf-8"):
+                print(TENSORBOARD_MISSING)
+            else:
+                print(f"TensorBoard: tensorboard --logdir {run_dir}")
         return 0
 
     return command_main(prog, body, argv)

@@ -6,7 +6,8 @@ A run folder holds::
     metrics.csv      one row per ``log(...)`` call, appended and fsync'd row by row
     checkpoints/     checkpoints (``options.checkpoint`` format)
     plots/           PNG figures
-    events.out.tfevents.*   TensorBoard scalars, when ``tensorboard`` is installed
+    events.out.tfevents.*   TensorBoard scalars of the logged rows, when ``tensorboard`` is installed
+    log.txt          notes about the run (e.g. that TensorBoard could not be written)
 
 Appending survives SIGKILL: each row is one ``write`` of a complete line
 followed by ``flush`` + ``fsync``; a torn last line (a write cut short) has no
@@ -32,14 +33,13 @@ import dataclasses
 import errno
 import io
 import json
-import math
 import os
 import time
 from pathlib import Path
 from typing import Any, Iterable
 
-__all__ = ["RunFolderError", "RunFolderLocked", "CsvLog", "RunFolder", "TEXT_COLUMNS", "to_config_dict",
-           "default_run_dir"]
+__all__ = ["RunFolderError", "RunFolderLocked", "CsvLog", "RunFolder", "TEXT_COLUMNS", "GROUP_COLUMNS", "STEP_COLUMNS",
+           "TENSORBOARD_MISSING", "tensorboard_scalars", "to_config_dict", "default_run_dir"]
 
 TEXT_COLUMNS = ("variant",)
 """Columns that hold identifiers: never parsed as numbers when rows are read back."""
@@ -250,47 +250,47 @@ class CsvLog:
         return {tuple(r[k] for k in keys) for r in rows}
 
 
-class _TensorBoard:
-    """Scalars of logged rows as TensorBoard events (only built when ``tensorboard`` imports)."""
+GROUP_COLUMNS = ("goal", "options", "learner", "variant", "estimator", "seed")
+"""Identifying columns: with any other text-valued column, they name a row's TensorBoard group."""
 
-    def __init__(self, logdir: Path, step_key: str, group_keys: tuple[str, ...]):
-        from tensorboard.compat.proto.event_pb2 import Event
-        from tensorboard.compat.proto.summary_pb2 import Summary
-        from tensorboard.summary.writer.event_file_writer import EventFileWriter
+STEP_COLUMNS = ("episode", "step")
+"""The first of these a row has (an int) is its TensorBoard step."""
 
-        self._event, self._summary = Event, Summary
-        self._writer = EventFileWriter(str(logdir))
-        self.step_key, self.group_keys = step_key, group_keys
-
-    def add(self, row: dict[str, Any], index: int) -> None:
-        step = row.get(self.step_key, index)
-        prefix = "/".join(f"{k}={row[k]}" for k in self.group_keys if k in row)
-        values = []
-        for key, value in row.items():
-            if key == self.step_key or key in self.group_keys or isinstance(value, (bool, str)):
-                continue
-            try:
-                number = float(value)
-            except (TypeError, ValueError):
-                continue
-            if math.isfinite(number):
-                values.append(self._summary.Value(tag=f"{prefix}/{key}" if prefix else key, simple_value=number))
-        if values:
-            self._writer.add_event(self._event(wall_time=time.time(), step=int(step),
-                                               summary=self._summary(value=values)))
-            self._writer.flush()
-
-    def close(self) -> None:
-        self._writer.close()
+TENSORBOARD_MISSING = ("TensorBoard: no events written (the tensorboard package is not importable; "
+                       "pip install tensorboard)")
+"""The note a run folder records (``log.txt``, once) when it was asked for TensorBoard without the package."""
 
 
-def _tensorboard_available() -> bool:
-    import importlib.util
-
+def _summary_writer() -> Any | None:
+    """``torch.utils.tensorboard.SummaryWriter``, or ``None`` when it (or ``tensorboard``) cannot be imported."""
     try:
-        return importlib.util.find_spec("tensorboard") is not None
-    except ValueError:
-        return False
+        from torch.utils.tensorboard import SummaryWriter
+    except Exception:  # ImportError, or a broken/partial install: never fail a run over the live view
+        return None
+    return SummaryWriter
+
+
+def tensorboard_scalars(row: dict[str, Any], index: int) -> tuple[int, dict[str, float]]:
+    """The TensorBoard step and ``{tag: value}`` of one metrics row (the rule in :class:`RunFolder`)."""
+    group = [f"{k}={_format(v)}" for k, v in row.items() if k in GROUP_COLUMNS or isinstance(v, str)]
+    prefix = "/".join(group)
+    step_key = next((k for k in STEP_COLUMNS if k in row), None)
+    step = index
+    if step_key is not None:
+        try:
+            step = int(row[step_key])
+        except (TypeError, ValueError):
+            step_key = None  # not a number: an ordinary column, and the row index is the step
+    scalars = {}
+    for key, value in row.items():
+        if key == step_key or key in GROUP_COLUMNS or isinstance(value, str):
+            continue
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            continue
+        scalars[f"{prefix}/{key}" if prefix else key] = number
+    return step, scalars
 
 
 class RunFolder:
@@ -302,29 +302,64 @@ class RunFolder:
     While open it holds the folder's lock (module docstring): a second writer gets
     :class:`RunFolderLocked` before anything is read or written.
 
-    ``tensorboard``: ``None`` writes TensorBoard scalars when the package is installed,
-    ``True`` requires it, ``False`` never. Each row's ``step_key`` column (else the row
-    number) is the step; ``group_keys`` present in a row prefix the tags (``seed=3/return``).
+    TensorBoard is the live view, ``metrics.csv`` the record: with ``tensorboard=True`` (the
+    default) every row logged through :meth:`log` / :meth:`log_many` is also written as
+    scalars through ``torch.utils.tensorboard.SummaryWriter`` into the folder itself
+    (``events.out.tfevents.*``; a resumed run adds a new event file next to the old ones).
+    Without the ``tensorboard`` package nothing is written and the run goes on; the folder
+    says so once, in ``log.txt`` (:data:`TENSORBOARD_MISSING`, also :attr:`tensorboard_note`).
+    ``tensorboard=False`` writes none.  Only the process that opened the folder writes
+    (worker processes return their rows to it).
+
+    The tag rule, per row:
+
+    * group: the row's identifying columns, in column order — those in :data:`GROUP_COLUMNS`
+      (goal, options, learner, variant, estimator, seed) and any other text-valued column —
+      as ``name=value`` joined by ``/`` (``goal=G1/options=H/seed=0``);
+    * step: the row's ``episode`` column, else its ``step`` column (:data:`STEP_COLUMNS`),
+      else the row's index in ``metrics.csv``;
+    * one scalar per other column that is a number (bools as 0/1), tagged
+      ``<group>/<column>`` (``goal=G1/options=H/seed=0/steps``), or ``<column>`` for a row
+      without identifying columns.
+
+    Rows dropped by :meth:`prune_incomplete` and logged again on resume appear twice in
+    TensorBoard (at the same steps); the CSV holds them once.
     """
 
     CONFIG = "config.json"
     METRICS = "metrics.csv"
 
-    def __init__(self, path: str | os.PathLike, config: Any, *, tensorboard: bool | None = None,
-                 step_key: str = "episode", group_keys: Iterable[str] = ("variant", "seed")):
+    LOG = "log.txt"
+
+    def __init__(self, path: str | os.PathLike, config: Any, *, tensorboard: bool = True):
         self.path = Path(path)
         self.config = to_config_dict(config)
         self._tb = None
+        self.tensorboard_note: str | None = None
+        """Why no TensorBoard events are written although they were asked for (else ``None``)."""
         self._lock_fd: int | None = None
         self.path.mkdir(parents=True, exist_ok=True)
         self._lock_fd = _lock(self.path)
         try:
-            self._open(tensorboard, step_key, group_keys)
+            self._open(tensorboard)
         except BaseException:
             self.close()
             raise
 
-    def _open(self, tensorboard: bool | None, step_key: str, group_keys: Iterable[str]) -> None:
+    @property
+    def tensorboard(self) -> bool:
+        """Whether rows logged now also go to TensorBoard."""
+        return self._tb is not None
+
+    def note(self, line: str) -> None:
+        """Append ``line`` to the folder's ``log.txt`` unless it is already there (said once per folder)."""
+        path = self.path / self.LOG
+        if path.exists() and line in path.read_text(encoding="utf-8").splitlines():
+            return
+        with open(path, "a", encoding="utf-8") as f:
+            f.write(line + "\n")
+
+    def _open(self, tensorboard: bool) -> None:
         config_path = self.path / self.CONFIG
         if config_path.exists():
             try:
@@ -343,23 +378,33 @@ class RunFolder:
                 os.fsync(f.fileno())
             os.replace(tmp, config_path)
         self.metrics = CsvLog(self.path / self.METRICS)
-        if tensorboard is None:
-            tensorboard = _tensorboard_available()
-        self._tb = _TensorBoard(self.path, step_key, tuple(group_keys)) if tensorboard else None
+        if tensorboard:
+            writer = _summary_writer()
+            if writer is None:
+                self.tensorboard_note = TENSORBOARD_MISSING
+                self.note(TENSORBOARD_MISSING)
+            else:
+                self._tb = writer(log_dir=str(self.path))
+
+    def _to_tensorboard(self, rows: list[dict[str, Any]], start: int) -> None:
+        if self._tb is None:
+            return
+        for i, row in enumerate(rows):
+            step, scalars = tensorboard_scalars(row, start + i)
+            for tag, value in scalars.items():
+                self._tb.add_scalar(tag, value, global_step=step)
+        self._tb.flush()
 
     def log(self, **row: Any) -> None:
         """Append one row to ``metrics.csv`` (fsync'd) and, if enabled, to TensorBoard."""
         self.metrics.append(row)
-        if self._tb is not None:
-            self._tb.add(row, len(self.metrics) - 1)
+        self._to_tensorboard([row], len(self.metrics) - 1)
 
     def log_many(self, rows: list[dict[str, Any]]) -> None:
-        """Append many rows with one fsync (e.g. a whole run's episodes)."""
+        """Append many rows with one fsync (e.g. a whole run's episodes), and to TensorBoard."""
         start = len(self.metrics)
         self.metrics.extend(rows)
-        if self._tb is not None:
-            for i, row in enumerate(rows):
-                self._tb.add(row, start + i)
+        self._to_tensorboard(rows, start)
 
     def rows(self) -> list[dict[str, Any]]:
         """Every complete row of ``metrics.csv``."""

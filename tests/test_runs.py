@@ -144,8 +144,8 @@ def test_tensorboard_events_hold_the_logged_scalars(tmp_path):
             folder.log(seed=2, episode=i, ret=i * 0.25, name="a")
     acc = EventAccumulator(str(tmp_path))
     acc.Reload()
-    assert acc.Tags()["scalars"] == ["seed=2/ret"]
-    assert [(e.step, e.value) for e in acc.Scalars("seed=2/ret")] == [(i, i * 0.25) for i in range(4)]
+    assert acc.Tags()["scalars"] == ["seed=2/name=a/ret"]  # text columns join the group
+    assert [(e.step, e.value) for e in acc.Scalars("seed=2/name=a/ret")] == [(i, i * 0.25) for i in range(4)]
 
 
 # --------------------------------------------------------------------------- plots

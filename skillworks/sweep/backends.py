@@ -31,7 +31,7 @@ def _preimport() -> None:
     except ImportError:
         pass
     try:  # run folders write TensorBoard events when it is installed
-        from tensorboard.summary.writer import event_file_writer  # noqa: F401
+        from torch.utils.tensorboard import SummaryWriter  # noqa: F401
     except ImportError:
         pass
 
