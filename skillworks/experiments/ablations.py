@@ -22,7 +22,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import os
 import sys
 from dataclasses import dataclass
@@ -52,14 +51,15 @@ __all__ = ["SUITES", "PredictionConfig", "AblateArgs", "exact_policy_values", "h
            "suite", "main"]
 
 
-def hallway(config: HallwayConfig, run_dir: str | os.PathLike | None = None, progress: bool = False) -> dict:
+def hallway(config: HallwayConfig, run_dir: str | os.PathLike | None = None, progress: bool = False,
+            *, tensorboard: bool = True) -> dict:
     """One sweep cell of the hallway replication: learning only, curves per goal.
 
     Returns ``steps_<goal>`` (steps per episode, mean over the config's own seeds),
     ``first_steps_<goal>`` (episode 1) and ``final_steps_<goal>`` (mean of the last 10% of
     episodes); with several option sets in one run the keys end in ``_<option set>``.
     """
-    run_hallway(config, run_dir, progress=progress)
+    run_hallway(config, run_dir, progress=progress, tensorboard=tensorboard)
     per_run = curves(CsvLog(Path(run_dir) / "metrics.csv").rows(), config)
     tail = max(1, config.episodes // 10)
     out: dict[str, Any] = {}
@@ -127,7 +127,8 @@ def exact_policy_values(models, terminal: np.ndarray) -> np.ndarray:
     return V
 
 
-def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = None, progress: bool = False) -> dict:
+def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = None, progress: bool = False,
+               *, tensorboard: bool = True) -> dict:
     """RMS error of ``V̂`` against the exact ``V^π`` after every episode (curve ``rms_error``)."""
     env = GridWorld(goal=GOALS[config.goal], start=None, slip=config.slip)
     options = make_options(config.option_set, env.n_cells)
@@ -142,7 +143,7 @@ def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = Non
         "td-lambda": lambda: values.TDLambda(table, lam=config.lam, alpha=config.alpha),
     }[config.estimator]()
     rng = np.random.default_rng(config.seed)
-    folder = RunFolder(run_dir, config) if run_dir is not None else None  # + TensorBoard when installed
+    folder = RunFolder(run_dir, config, tensorboard=tensorboard) if run_dir is not None else None
     errors = np.empty(config.episodes)
     obs, _ = env.reset(seed=config.seed)
     for episode in range(config.episodes):
@@ -169,7 +170,7 @@ def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = Non
 
 
 def kitchen(config: skillworks.experiments.kitchen.KitchenConfig, run_dir: str | os.PathLike,
-            progress: bool = False) -> dict:
+            progress: bool = False, *, tensorboard: bool = True) -> dict:
     """One sweep cell of the kitchen experiment: greedy evaluations of the high level as curves.
 
     Returns ``cleared`` and ``eval_steps`` (per evaluation, mean over the config's own
@@ -178,7 +179,7 @@ def kitchen(config: skillworks.experiments.kitchen.KitchenConfig, run_dir: str |
     """
     from .kitchen import run
 
-    summary = run(config, run_dir, progress=progress)
+    summary = run(config, run_dir, progress=progress, tensorboard=tensorboard)
     rows = CsvLog(Path(run_dir) / "eval.csv").rows()
     episodes = sorted({r["episode"] for r in rows})
     cleared = np.array([np.mean([r["cleared"] for r in rows if r["episode"] == e]) for e in episodes])
@@ -264,20 +265,6 @@ def _status(name: str) -> str:
         return f"not runnable yet: {e}"
 
 
-def _toml(spec: SweepSpec) -> str:
-    def value(v: Any) -> str:
-        return json.dumps(list(v) if isinstance(v, tuple) else v, ensure_ascii=False)
-
-    lines = [f"# sweep file generated from the built-in suite {spec.name!r}",
-             *([f"name = {value(spec.name)}"] if spec.name else []),
-             f"example = {value(spec.example)}", f"seeds = {value(spec.seeds)}",
-             f"seed_field = {value(spec.seed_field)}", f"retries = {spec.retries}", "", "[base]"]
-    lines += [f"{k} = {value(v)}" for k, v in spec.base.items()]
-    for vname, overrides in spec.variants.items():
-        lines += ["", f'[variants."{vname}"]'] + [f"{k} = {value(v)}" for k, v in overrides.items()]
-    return "\n".join(lines) + "\n"
-
-
 @dataclass
 class AblateArgs(SweepArgs):
     """Run an ablation sweep: a built-in suite (--list) or a sweep file; resumable with --out, on local
@@ -308,7 +295,7 @@ def main(argv: list[str] | None = None) -> int:
             spec = suite(args.spec) if args.spec in SUITES else load_spec(args.spec)
             spec = with_seeds(spec, args.seeds, args.seed)
             if args.print_toml:
-                print(_toml(spec), end="")
+                print(spec.to_toml(f"sweep file generated from the built-in suite {spec.name!r}"), end="")
                 return 0
             return run_spec(spec, args, "ablate")
         except (SweepConfigError, RunFolderError) as e:

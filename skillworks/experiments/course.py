@@ -209,11 +209,11 @@ def _lines(name: str, seconds: float, result: dict[str, Any]) -> list[str]:
 
 
 def run(config: CourseConfig | None = None, run_dir: str | os.PathLike | None = None,
-        progress: bool = True) -> dict[str, Any]:
+        progress: bool = True, *, tensorboard: bool = True) -> dict[str, Any]:
     """Run ``config.tasks`` in turn into ``run_dir`` (tasks already in ``results.json`` are kept)."""
     config = config or CourseConfig()
     run_dir = Path(run_dir or default_run_dir("course"))
-    folder = RunFolder(run_dir, config, tensorboard=False)
+    folder = RunFolder(run_dir, config, tensorboard=tensorboard)
     t0 = time.perf_counter()
     path = run_dir / "results.json"
     results = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}

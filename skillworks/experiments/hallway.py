@@ -55,6 +55,7 @@ from ..runs import CsvLog, RunFolder, default_run_dir
 GOALS = {"G1": G1, "G2": G2}
 OPTION_SETS = ("A", "H", "A+H")
 LEARNERS = ("q-learning", "sarsa", "policy-gradient")
+LEARNER_TITLES = {"q-learning": "SMDP Q-learning", "sarsa": "SMDP SARSA", "policy-gradient": "REINFORCE"}
 
 
 @dataclass
@@ -188,11 +189,11 @@ def _job(args):
 
 
 def run(config: HallwayConfig | None = None, run_dir: str | os.PathLike | None = None,
-        progress: bool = True) -> dict:
+        progress: bool = True, *, tensorboard: bool = True) -> dict:
     """Run (a) and (b); write the run folder; return a summary dictionary."""
     config = config or HallwayConfig()
     run_dir = Path(run_dir or default_run_dir("hallway"))
-    with RunFolder(run_dir, config, tensorboard=False) as folder:  # locked until the run ends
+    with RunFolder(run_dir, config, tensorboard=tensorboard) as folder:  # locked until the run ends
         return _run(config, run_dir, folder, progress)
 
 
@@ -225,8 +226,9 @@ def _run(config: HallwayConfig, run_dir: Path, folder: RunFolder, progress: bool
     for goal in config.goals:
         per_set = {o: per_run[goal, o] for o in config.option_sets}
         if config.plots:
-            plot_curves(per_set, run_dir / f"learning_{goal}.png", xlabel="episode", ylabel="steps per episode",
-                        title=f"{config.learner} over options, goal {goal}", logy=True)
+            plot_curves({_SET_NAMES[o]: c for o, c in per_set.items()}, run_dir / f"learning_{goal}.png",
+                        xlabel="episode", ylabel="steps per episode (log scale)",
+                        title=f"{LEARNER_TITLES[config.learner]} over options, goal {goal}", logy=True)
         finals.update({f"{goal} {o}": c[:, -max(1, config.episodes // 10):].mean(axis=1) for o, c in per_set.items()})
         summary[goal] = {o: {"first_episode_steps": float(c[:, 0].mean()), "final_steps": float(c[:, -1].mean())}
                          for o, c in per_set.items()}
@@ -249,28 +251,52 @@ def curves(rows: list[dict], config: HallwayConfig) -> dict[tuple[str, str], np.
     return out
 
 
-def _plot_planning(config: HallwayConfig, path: Path) -> None:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+_SET_NAMES = {"A": "primitives (A)", "H": "hallway options (H)", "A+H": "both (A+H)"}  # plot legends
+
+
+def planning_figure(config: HallwayConfig):
+    """The value-iteration picture: ``V`` after sweeps 1–3, primitives vs hallway options, one colour bar.
+
+    All six panels share one viridis scale (0 to the largest value drawn), shown by the colour bar.
+    Returns a ``matplotlib.figure.Figure`` (not pyplot-managed).
+    """
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+    from matplotlib.figure import Figure
 
     from worlds.grid import draw_grid
 
     env = GridWorld(goal=G1, slip=0.0)
     mdp = TabularMDP.from_env(env)
-    fig, axes = plt.subplots(2, 3, figsize=(9, 6))
-    for row, option_set in enumerate(("A", "H")):
+    histories = {}
+    for option_set in ("A", "H"):
         models = option_models(mdp, make_options(option_set, env.n_cells), config.gamma)
-        _, history = smdp_value_iteration(models, mdp.terminal, n_iter=3)
+        histories[option_set] = smdp_value_iteration(models, mdp.terminal, n_iter=3)[1]
+    vmax = max(float(np.nanmax(h[col + 1])) for h in histories.values() for col in range(3))
+    vmax = vmax if vmax > 0 else 1.0
+    fig = Figure(figsize=(9.6, 6.2), dpi=110)
+    axes = fig.subplots(2, 3)
+    for row, option_set in enumerate(("A", "H")):
         for col in range(3):
             ax = axes[row, col]
-            ax.imshow(draw_grid(FOUR_ROOMS, values=history[col + 1], goal=G1, cell_px=12))
-            ax.set_title(f"{'primitives' if option_set == 'A' else 'hallway options'}: sweep {col + 1}", fontsize=9)
-            ax.axis("off")
-    fig.suptitle("Value iteration, goal G1, deterministic moves")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+            ax.imshow(draw_grid(FOUR_ROOMS, values=histories[option_set][col + 1], goal=G1, cell_px=12,
+                                vmin=0.0, vmax=vmax))
+            ax.plot(G1[1] * 12 + 5.5, G1[0] * 12 + 5.5, marker="*", markersize=11, color="red",
+                    markeredgecolor="white", linestyle="none", label="goal G1")
+            ax.set_title(f"{_SET_NAMES[option_set]}: sweep {col + 1}", fontsize=10)
+            ax.set_xticks([])
+            ax.set_yticks([])
+    fig.suptitle(f"SMDP value iteration: V after each sweep, goal G1 (red star), deterministic moves, "
+                 f"γ = {config.gamma:g}")
+    fig.tight_layout(rect=(0, 0, 0.9, 1))
+    cax = fig.add_axes((0.91, 0.12, 0.02, 0.76))
+    cbar = fig.colorbar(ScalarMappable(norm=Normalize(0.0, vmax), cmap="viridis"), cax=cax)
+    cbar.set_label("state value V(s) (discounted return)")
+    return fig
+
+
+def _plot_planning(config: HallwayConfig, path: Path) -> None:
+    planning_figure(config).savefig(path)
 
 
 def _summary_text(summary: dict, table: str) -> str:

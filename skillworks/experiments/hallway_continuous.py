@@ -221,11 +221,12 @@ def record_solved_episode(config: ContinuousConfig, options: list[Option], learn
     return {"frames": len(frames), "solved": bool(term), "path": str(path)}
 
 
-def run(config: ContinuousConfig | None = None, run_dir: str | Path | None = None, progress: bool = True) -> dict:
+def run(config: ContinuousConfig | None = None, run_dir: str | Path | None = None, progress: bool = True,
+        *, tensorboard: bool = True) -> dict:
     """Skills (load or train), options, the high-level learners over seeds; write the run folder."""
     config = config or ContinuousConfig()
     run_dir = Path(run_dir or default_run_dir("hallway"))
-    folder = RunFolder(run_dir, config, tensorboard=False)
+    folder = RunFolder(run_dir, config, tensorboard=tensorboard)
     t0 = time.perf_counter()
     if config.train:
         skills, records = train_skills(config, directory=run_dir / "skills", progress=progress)
@@ -258,13 +259,10 @@ def run(config: ContinuousConfig | None = None, run_dir: str | Path | None = Non
     bar.close()
 
     window = max(1, min(10, config.episodes // 5))          # random starts: smooth over episodes
-    kernel = np.ones(window) / window
-    curves = {n: np.array([np.convolve([h["steps"] for h in r["history"]], kernel, mode="valid") for r in rs])
-              for n, rs in results.items()}
+    curves = {n: np.array([[h["steps"] for h in r["history"]] for r in rs]) for n, rs in results.items()}
     plot_curves(curves, run_dir / "learning.png", xlabel="high-level episode",
-                ylabel=f"primitive steps to the goal ({window}-episode mean)",
-                title=f"Continuous four rooms, {config.skills} hallway options", logy=True,
-                x=np.arange(window, config.episodes + 1))
+                ylabel="primitive steps to the goal (log scale)", smooth=window,
+                title=f"Continuous four rooms, {config.skills} hallway options", logy=True)
     finals = {n: np.array([r["eval_success"] for r in rs]) for n, rs in results.items()}
     summary = {"run_dir": str(run_dir), "skills": config.skills, "skill_training_steps": skill_steps,
                "skill_heldout_success": [r["heldout_success"] for r in records],

@@ -363,10 +363,11 @@ def record_cleared(path: Path, mode: str, skills: dict[str, KitchenSkill], learn
     return None
 
 
-def run(cfg: KitchenConfig, out: str | os.PathLike | None = None, progress: bool = True) -> dict[str, Any]:
+def run(cfg: KitchenConfig, out: str | os.PathLike | None = None, progress: bool = True,
+        *, tensorboard: bool = True) -> dict[str, Any]:
     """The whole experiment (module docstring) into the run folder ``out``; returns the summary."""
     t0 = time.time()
-    folder = RunFolder(out if out is not None else default_run_dir("kitchen"), cfg, tensorboard=False)
+    folder = RunFolder(out if out is not None else default_run_dir("kitchen"), cfg, tensorboard=tensorboard)
     env = kitchen_world(cfg.mode, cfg.n_blocks, cfg.max_episode_steps)
     counter = StepCount()
     counter.wrap(env)
@@ -420,10 +421,13 @@ def run(cfg: KitchenConfig, out: str | os.PathLike | None = None, progress: bool
     cleared = np.array([[e["cleared"] for e in r["evals"]] for r in results])
     steps = np.array([[e["steps"] for e in r["evals"]] for r in results])
     label = {"smdp_q": "SMDP Q-learning", "pg": "policy gradient"}[cfg.learner] + " over kitchen options"
-    plot_curves({label: cleared}, folder.plot_path("learning"), x=x,
-                xlabel="high-level episodes", ylabel="fraction cleared (greedy)", title="kitchen: learning")
-    plot_curves({label: steps}, folder.plot_path("steps"), x=x,
-                xlabel="high-level episodes", ylabel="primitive steps per evaluation episode")
+    evals = f"{cfg.eval_episodes} greedy evaluation episodes per point"
+    plot_curves({label: cleared}, folder.plot_path("learning"), x=x, smooth=None, fraction=True,
+                xlabel="high-level training episodes", ylabel="fraction of blocks cleared (greedy)",
+                title=f"Kitchen ({cfg.mode}): blocks cleared while learning\n({evals})")
+    plot_curves({label: steps}, folder.plot_path("steps"), x=x, smooth=None,
+                xlabel="high-level training episodes", ylabel="primitive steps per evaluation episode",
+                title=f"Kitchen ({cfg.mode}): episode length while learning\n({evals})")
     gif = None
     if cfg.gif:
         gif = record_cleared(folder.path / "cleared.gif", cfg.mode, skills, results[0]["learner"], cfg.n_blocks,

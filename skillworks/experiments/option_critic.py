@@ -160,7 +160,7 @@ def smooth(curves: np.ndarray, width: int) -> np.ndarray:
 
 
 def run(config: TransferConfig | None = None, run_dir: str | os.PathLike | None = None,
-        progress: bool = True) -> dict:
+        progress: bool = True, *, tensorboard: bool = True) -> dict:
     """Run every (variant, seed) not yet in the run folder; plot; return a summary dictionary."""
     from skillworks.plots import plot_curves, summary_table
     from skillworks.runs import RunFolder
@@ -170,7 +170,7 @@ def run(config: TransferConfig | None = None, run_dir: str | os.PathLike | None 
     if unknown:
         raise ValueError(f"unknown variants {unknown}; choose from {list(VARIANTS)}")
     run_dir = Path(run_dir or Path("runs") / f"option-critic-{time.strftime('%Y%m%d-%H%M%S')}")
-    folder = RunFolder(run_dir, config, tensorboard=False)
+    folder = RunFolder(run_dir, config, tensorboard=tensorboard)
     t0 = time.perf_counter()
     n = 2 * config.episodes
     seeds = [config.seed + i for i in range(config.seeds)]
@@ -187,10 +187,9 @@ def run(config: TransferConfig | None = None, run_dir: str | os.PathLike | None 
     floor_a = mean_floor(GridWorld(start=None, goal=G1))
     floors = np.array([[floor_a] * config.episodes + [mean_floor(GridWorld(start=None, goal=transfer_goal(s)))]
                        * config.episodes for s in seeds])
-    plotted = {v: smooth(c, config.smooth) for v, c in curves.items()} | {"optimal floor": floors}
-    plot_curves(plotted, run_dir / "transfer.png", xlabel="episode",
-                ylabel=f"steps per episode ({config.smooth}-episode average)", logy=True,
-                title=f"Four rooms, goal moves after episode {config.episodes}")
+    plot_curves(curves, run_dir / "transfer.png", xlabel="episode", ylabel="steps per episode (log scale)",
+                logy=True, smooth=config.smooth, references={"optimal floor (mean over start states)": floors},
+                title=f"Four rooms transfer: the goal moves after episode {config.episodes}")
 
     e = config.episodes
     windows = {"before the move (last 100)": slice(e - 100, e), "after the move (last 100)": slice(n - 100, n)}

@@ -217,7 +217,7 @@ def interruption(config: OptionLearningConfig) -> list[dict]:
 
 # --------------------------------------------------------------------------- driver
 def run(config: OptionLearningConfig | None = None, run_dir: str | os.PathLike | None = None,
-        progress: bool = True) -> dict:
+        progress: bool = True, *, tensorboard: bool = True) -> dict:
     """Run (a) and (b) into ``run_dir`` (resuming what is already there); return a summary."""
     config = config or OptionLearningConfig()
     run_dir = Path(run_dir or default_run_dir("option-learning"))
@@ -226,7 +226,7 @@ def run(config: OptionLearningConfig | None = None, run_dir: str | os.PathLike |
     summary: dict = {"run_dir": str(run_dir)}
 
     # (a)
-    intra = RunFolder(run_dir / "intra", config, tensorboard=False, step_key="step")
+    intra = RunFolder(run_dir / "intra", config, tensorboard=tensorboard)
     n_evals = config.intra_steps // config.eval_every
     done = intra.prune_incomplete(("seed",), n_evals)
     for seed in tqdm([s for s in seeds if (s,) not in done], desc="intra-option Q-learning", disable=not progress):
@@ -235,20 +235,23 @@ def run(config: OptionLearningConfig | None = None, run_dir: str | os.PathLike |
     steps = np.array(sorted({r["step"] for r in rows}))
     curves = {m: np.array([[r[m] for r in rows if r["seed"] == s] for s in seeds]) for m in ("rms_error", "max_error")}
     plot_curves({"RMS error": curves["rms_error"], "max error": curves["max_error"]},
-                intra.plot_path("intra_error"), xlabel="random primitive steps", ylabel="|Q − Q_O*|",
+                intra.plot_path("intra_error"), xlabel="random primitive steps (behaviour policy)",
+                ylabel="|Q − Q_O*| (log scale)", smooth=None,
                 title=f"Intra-option Q-learning, goal {config.intra_goal}, random behaviour", logy=True, x=steps)
     summary["intra"] = {"steps": int(steps[-1]), "rms_error": float(curves["rms_error"][:, -1].mean()),
                         "max_error": float(curves["max_error"][:, -1].mean())}
     intra.close()
 
     # (b)
-    disc = RunFolder(run_dir / "discovery", config, tensorboard=False)
+    disc = RunFolder(run_dir / "discovery", config, tensorboard=tensorboard)
     plan = planning(config)
     summary["planning"] = plan
     env = GridWorld(FOUR_ROOMS, goal=GOALS[config.discovery_goal], slip=config.slip)
     _, subgoals = option_sets(env)
     summary["subgoals"] = [FOUR_ROOMS.cells[s] for s in subgoals]
     variants = ("A", "A+H", "A+D")
+    variant_names = {"A": "primitives (A)", "A+H": "primitives + hallway options (A+H)",
+                     "A+D": "primitives + discovered options (A+D)"}
     done = disc.prune_incomplete(("variant", "seed"), config.episodes)
     jobs = [(v, s) for v in variants for s in seeds if (v, s) not in done]
     for v, s in tqdm(jobs, desc="SMDP Q-learning", disable=not progress):
@@ -261,7 +264,8 @@ def run(config: OptionLearningConfig | None = None, run_dir: str | os.PathLike |
             if r["variant"] == v:
                 arr[seeds.index(r["seed"]), r["episode"]] = r["steps"]
         learning[v] = arr
-    plot_curves(learning, disc.plot_path("discovery_learning"), ylabel="steps per episode", logy=True,
+    plot_curves({variant_names[v]: a for v, a in learning.items()}, disc.plot_path("discovery_learning"),
+                xlabel="episode", ylabel="steps per episode (log scale)", logy=True,
                 title=f"SMDP Q-learning, goal {config.discovery_goal}: discovered vs hallway options")
     window = max(1, config.episodes // 10)
     summary["learning"] = {v: {"first_10": float(a[:, :10].mean()), "last_10pct": float(a[:, -window:].mean())}
