@@ -98,7 +98,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .execution import DEFAULT_MAX_OPTION_STEPS, check_gamma, run_option
-from .option import Option, initiation_masks
+from .option import Option, check_count, initiation_masks
 from .transition import Transition
 
 __all__ = ["OptionsEnv"]
@@ -122,10 +122,9 @@ class OptionsEnv(gym.Env):
             raise ValueError(f"reward must be 'discounted' or 'sum', got {reward!r}")
         if invalid_action not in ("ignore", "raise"):
             raise ValueError(f"invalid_action must be 'ignore' or 'raise', got {invalid_action!r}")
-        for name, v in (("max_decisions", max_decisions), ("max_steps", max_steps),
-                        ("max_option_steps", max_option_steps)):
-            if v is not None and (int(v) != v or v < 1):
-                raise ValueError(f"{name} must be a positive integer or None, got {v!r}")
+        max_decisions = check_count(max_decisions, "max_decisions")
+        max_steps = check_count(max_steps, "max_steps")
+        max_option_steps = check_count(max_option_steps, "max_option_steps")
         if interruption is not None and not callable(getattr(interruption, "hook", None)):
             raise TypeError("interruption must have hook(option_index) -> (obs -> bool), e.g. an InterruptionRule")
         if observation is not None and not hasattr(observation, "observation_space"):
@@ -213,8 +212,7 @@ class OptionsEnv(gym.Env):
             a = -1
         if not 0 <= a < len(self.options):
             raise ValueError(f"action {action!r} is not an option index in [0, {len(self.options)})")
-        if max_steps is not None and (int(max_steps) != max_steps or max_steps < 1):
-            raise ValueError(f"max_steps must be a positive integer or None, got {max_steps!r}")
+        max_steps = check_count(max_steps, "max_steps")
         option = self.options[a]
         self._decisions += 1
         cut = self.max_decisions is not None and self._decisions >= self.max_decisions

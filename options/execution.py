@@ -31,7 +31,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .option import Option
+from .option import Option, check_count
 from .transition import Transition
 
 __all__ = ["OptionResult", "RunawayOptionError", "run_option", "DEFAULT_MAX_OPTION_STEPS"]
@@ -53,10 +53,6 @@ def check_gamma(gamma: Any, who: str = "gamma") -> float:
         if 0.0 < g <= 1.0:  # NaN fails both comparisons
             return g
     raise ValueError(f"{who} must be a finite number in (0, 1], got {gamma!r}")
-
-
-def _positive_int(value: Any) -> bool:
-    return not isinstance(value, bool) and isinstance(value, (int, np.integer)) and value >= 1
 
 
 class RunawayOptionError(RuntimeError):
@@ -102,9 +98,8 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         InitiationError: ``obs ∉ I_o``.
         RunawayOptionError: the option would run past ``max_option_steps``.
     """
-    for name, value in (("max_steps", max_steps), ("max_option_steps", max_option_steps)):
-        if value is not None and not (type(value) is int and value >= 1) and not _positive_int(value):
-            raise ValueError(f"option {option.name!r}: {name} must be a positive integer or None, got {value!r}")
+    max_steps = check_count(max_steps, f"option {option.name!r}: max_steps")
+    max_option_steps = check_count(max_option_steps, f"option {option.name!r}: max_option_steps")
     if type(gamma) is not float or not 0.0 < gamma <= 1.0:
         gamma = check_gamma(gamma)
     if _depth > 64:

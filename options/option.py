@@ -32,6 +32,20 @@ from typing import Any
 import numpy as np
 
 
+def check_count(value: Any, what: str) -> int | None:
+    """``None`` or a positive integer (a Python or numpy integer, never a bool) as an ``int``.
+
+    Anything else — ``0``, ``3.0``, ``True``, ``nan``, ``"3"`` — raises ``ValueError``:
+    ``"<what> must be a positive integer or None, got <value>"``.  The one check of step
+    budgets, caps, time limits and learning budgets; the plain-``int`` case costs one type test.
+    """
+    if value is None or (type(value) is int and value >= 1):
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{what} must be a positive integer or None, got {value!r}")
+    return int(value)
+
+
 class InitiationError(ValueError):
     """An option was started outside its initiation set."""
 
@@ -56,17 +70,13 @@ class Option:
                  termination: Callable[[Any], float] | None = None,
                  time_limit: int | None = None,
                  probabilities: Callable[[Any], np.ndarray] | None = None):
-        if time_limit is not None and not (type(time_limit) is int and time_limit >= 1):
-            # Python or numpy integers only: bool, NaN, inf, 3.5 and "3" are refused with the same message.
-            if isinstance(time_limit, bool) or not isinstance(time_limit, (int, np.integer)) or time_limit < 1:
-                raise ValueError(f"option {name!r}: time_limit must be a positive integer or None, "
-                                 f"got {time_limit!r}")
+        time_limit = check_count(time_limit, f"option {name!r}: time_limit")
         self.name = str(name)
         self._policy = policy
         self._initiation = initiation
         self._termination = termination
         self._probabilities = probabilities
-        self.time_limit = None if time_limit is None else int(time_limit)
+        self.time_limit = time_limit
 
     @classmethod
     def from_skill(cls, skill: Any, initiation: Callable[[Any], bool] | None = None,

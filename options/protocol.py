@@ -53,6 +53,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import checkpoint
+from .option import check_count
 
 __all__ = [
     "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered",
@@ -78,20 +79,12 @@ def episode_stats(steps: int, decisions: int, ret: float, success: bool, truncat
             "truncated": bool(truncated), **extra}
 
 
-def _count(name: str, value: Any) -> int | None:
-    if value is None:
-        return None
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer or None, got {value!r}")
-    return int(value)
-
-
 class Budget:
     """What ``learn`` may still spend: ``total_steps`` primitive steps and/or ``total_episodes`` episodes."""
 
     def __init__(self, total_steps: int | None = None, total_episodes: int | None = None):
-        self.total_steps = _count("total_steps", total_steps)
-        self.total_episodes = _count("total_episodes", total_episodes)
+        self.total_steps = check_count(total_steps, "total_steps")
+        self.total_episodes = check_count(total_episodes, "total_episodes")
         if self.total_steps is None and self.total_episodes is None:
             raise ValueError("learn needs total_steps or total_episodes (a positive integer)")
         self.steps = 0
