@@ -34,8 +34,8 @@ from typing import Any
 import numpy as np
 
 from . import checkpoint
-from .learners import check_mask
 from .models import OptionModels
+from .protocol import check_mask
 from .smdp import OptionLearner
 from .transition import Transition
 from .values import Estimator, discounted_returns, load_estimator

@@ -32,10 +32,11 @@ from typing import Any
 import numpy as np
 
 from . import checkpoint
+from .protocol import check_mask
 from .smdp import OptionLearner
 from .transition import Transition
 
-__all__ = ["EpsilonGreedy", "Softmax", "greedy", "check_mask", "TabularConfig", "QLearning", "SARSA", "LinearConfig",
+__all__ = ["EpsilonGreedy", "Softmax", "greedy", "TabularConfig", "QLearning", "SARSA", "LinearConfig",
            "LinearQLearning"]
 
 
@@ -100,30 +101,6 @@ def greedy(q: np.ndarray, mask: np.ndarray | None, rng: np.random.Generator | No
     if rng is None or len(best) == 1:
         return int(best[0])
     return int(best[rng.integers(len(best))])
-
-
-_BOOL = np.dtype(bool)
-
-
-def check_mask(mask: Any, n: int) -> np.ndarray | None:
-    """The one check of an initiation mask: ``None``, or a boolean array of shape ``(n,)``.
-
-    Every selection rule (:class:`EpsilonGreedy`, :class:`Softmax`, :func:`greedy`), the
-    learners' ``act``/``predict``/``value`` and :class:`options.gradient.SoftmaxOptionPolicy`
-    pass their masks through here, so a mask of the wrong shape is never broadcast and a
-    mask of 0/1 integers or floats is never read as indices or truth values.
-    """
-    if mask is None:
-        return None
-    if type(mask) is np.ndarray and mask.dtype is _BOOL and mask.shape == (n,):  # the hot path
-        return mask
-    if type(mask) is not np.ndarray:
-        mask = np.asarray(mask)
-    if mask.dtype != np.bool_:
-        raise ValueError(f"mask must be a boolean array (dtype bool), got dtype {mask.dtype}")
-    if mask.shape != (n,):
-        raise ValueError(f"mask has shape {mask.shape}, expected ({n},)")
-    return mask
 
 
 def _allowed(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:

@@ -56,7 +56,7 @@ from . import checkpoint
 from .option import check_count
 
 __all__ = [
-    "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered",
+    "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered", "check_mask",
     "optimizer_state", "load_optimizer_state",
 ]
 
@@ -253,6 +253,33 @@ def _jsonable_stats(stats: dict[str, Any]) -> dict[str, Any]:
         else:
             out[k] = repr(v)
     return out
+
+
+# ---------------------------------------------------------------------- masks
+_BOOL = np.dtype(bool)
+
+
+def check_mask(mask: Any, n: int, nonempty: bool = False) -> np.ndarray | None:
+    """The one check of a mask over ``n`` actions or options: ``None``, or a boolean array of shape ``(n,)``.
+
+    Every selection rule, learner and policy passes its mask through here, so a mask of the
+    wrong shape is never broadcast and a mask of 0/1 integers or floats is never read as
+    indices or truth values.  ``nonempty`` also refuses a mask that allows nothing (callers
+    that report an empty initiation set in their own words leave it off).
+    """
+    if mask is None:
+        return None
+    if type(mask) is np.ndarray and mask.dtype is _BOOL and mask.shape == (n,):  # the hot path
+        checked = mask
+    else:
+        checked = mask if type(mask) is np.ndarray else np.asarray(mask)
+        if checked.dtype != np.bool_:
+            raise ValueError(f"mask must be a boolean array (dtype bool), got dtype {checked.dtype}")
+        if checked.shape != (n,):
+            raise ValueError(f"mask has shape {checked.shape}, expected ({n},)")
+    if nonempty and not checked.any():
+        raise ValueError("mask allows no action (all False)")
+    return checked
 
 
 # ---------------------------------------------------------------------- torch optimiser state

@@ -35,6 +35,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from options.protocol import check_mask
+
 from .base import Skill
 
 
@@ -284,13 +286,7 @@ class _Categorical(TorchPolicy):
         return torch.distributions.Categorical(logits=self.logits(obs))
 
     def check_mask(self, mask):
-        m = np.asarray(mask)
-        if m.dtype != np.bool_ or m.shape != (self.n_actions,):
-            raise ValueError(f"{type(self).__name__}: an action mask must be a bool array of shape "
-                             f"({self.n_actions},), got dtype {m.dtype} and shape {m.shape}")
-        if not m.any():
-            raise ValueError(f"{type(self).__name__}: the action mask allows no action (all False)")
-        return torch.as_tensor(m)
+        return torch.as_tensor(check_mask(mask, self.n_actions, nonempty=True))
 
     def sample(self, obs, mask=None):
         probs = torch.softmax(self._masked_logits(obs, mask), dim=-1)

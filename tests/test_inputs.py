@@ -19,7 +19,8 @@ from options.env import OptionsEnv
 from options.execution import check_gamma, run_option
 from options.gradient import OptionPolicyGradient, SoftmaxOptionPolicy
 from options.intra import IntraOptionQLearning
-from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, check_mask, greedy
+from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, greedy
+from options.protocol import check_mask
 from options.option import Option
 from worlds import Layout, LayoutError
 from worlds.grid import BatchedGridWorld, GridWorld

@@ -2,8 +2,8 @@
 
 Both configurations share ``n_options ≥ 1``, ``max_steps ≥ 1``, ``γ ∈ [0, 1]``,
 ``ε ∈ [0, 1]``, a finite temperature ``T > 0`` and a finite termination margin
-``ξ``; both learners take the running option (``state``) and an action mask
-``bool[A]`` with at least one allowed action.
+``ξ``; both learners take the running option (``state``).  Their action masks go through
+the one mask check, :func:`options.protocol.check_mask`.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["positive_int", "check_shared", "check_option", "check_mask"]
+__all__ = ["positive_int", "check_shared", "check_option"]
 
 
 def positive_int(name: str, value: Any) -> int:
@@ -42,15 +42,3 @@ def check_option(state: Any, m: int) -> None:
     """``state`` must be ``None`` or an option index in ``[0, m)``."""
     if state is not None and (isinstance(state, bool) or int(state) != state or not 0 <= state < m):
         raise ValueError(f"state (the running option) must be an option index in [0, {m}), got {state!r}")
-
-
-def check_mask(mask: Any, n_actions: int) -> np.ndarray | None:
-    """``mask`` as ``bool[n_actions]`` (``None`` passes through); ``ValueError`` if it allows no action."""
-    if mask is None:
-        return None
-    mask = np.asarray(mask)
-    if mask.shape != (n_actions,) or mask.dtype != bool:
-        raise ValueError(f"mask must be a bool array of shape ({n_actions},), got {mask.dtype} {mask.shape}")
-    if not mask.any():
-        raise ValueError("mask allows no action")
-    return mask

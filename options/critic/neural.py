@@ -41,7 +41,8 @@ from torch import nn
 from .. import checkpoint
 from ..protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
 from ..transition import Transition
-from .checks import check_mask, check_option, check_shared
+from ..protocol import check_mask
+from .checks import check_option, check_shared
 from .theory import boltzmann
 
 __all__ = ["TorchOptionCriticConfig", "TorchOptionCritic"]
@@ -157,7 +158,7 @@ class TorchOptionCritic(Learner):
         """
         m = self.config.n_options
         check_option(state, m)
-        mask = check_mask(mask, self.n_actions)
+        mask = check_mask(mask, self.n_actions, nonempty=True)
         with torch.no_grad():
             q, beta, logits = self.net(self._tensor(obs))
         if state is None or episode_start or (

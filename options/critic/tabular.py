@@ -52,7 +52,8 @@ import numpy as np
 
 from .. import checkpoint
 from ..protocol import Budget, Callback, Learner, episode_stats
-from .checks import check_mask, check_option, check_shared
+from ..protocol import check_mask
+from .checks import check_option, check_shared
 from .theory import boltzmann, sigmoid, start_distribution
 
 __all__ = ["OptionCriticConfig", "WorldError", "ModelSampler", "TabularOptionCritic"]
@@ -253,7 +254,7 @@ class TabularOptionCritic(Learner):
             raise ValueError(f"observation {obs!r} is not a state index in [0, {self.q_u.shape[0]})")
         m = self.config.n_options
         check_option(state, m)
-        mask = check_mask(mask, self.q_u.shape[2])
+        mask = check_mask(mask, self.q_u.shape[2], nonempty=True)
         beta = float(sigmoid(self.vartheta[s, state])) if state is not None else 1.0
         if state is None or episode_start or (beta >= 0.5 if deterministic else self.rng.random() < beta):
             q = self.q_omega[s]
