@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .env import OptionsEnv
+from .option import check_count
 from .protocol import Budget, Callback, Learner, episode_stats
 from .transition import Transition
 
@@ -81,13 +82,14 @@ def evaluate(learner: Learner, env: OptionsEnv, n_episodes: int, deterministic: 
 
     ``seed`` seeds the first reset only (later resets continue the world's generator).
     """
-    if isinstance(n_episodes, bool) or int(n_episodes) != n_episodes or n_episodes < 1:
-        raise ValueError(f"n_episodes must be a positive integer, got {n_episodes!r}")
+    n_episodes = check_count(n_episodes, "n_episodes")
+    if n_episodes is None:
+        raise ValueError("n_episodes must be a positive integer, got None")
 
     def choose(obs: Any, mask: np.ndarray) -> int:
         return int(learner.predict(obs, mask, deterministic=deterministic)[0])
 
-    return [run_decisions(env, choose, seed=seed if ep == 0 else None) for ep in range(int(n_episodes))]
+    return [run_decisions(env, choose, seed=seed if ep == 0 else None) for ep in range(n_episodes)]
 
 
 class OptionLearner(Learner):
