@@ -32,17 +32,17 @@ from typing import Any
 import numpy as np
 
 
-def check_count(value: Any, what: str) -> int | None:
-    """``None`` or a positive integer (a Python or numpy integer, never a bool) as an ``int``.
+def check_count(value: Any, what: str, optional: bool = True) -> int | None:
+    """A positive integer (a Python or numpy integer, never a bool) as an ``int``; ``None`` too when ``optional``.
 
     Anything else — ``0``, ``3.0``, ``True``, ``nan``, ``"3"`` — raises ``ValueError``:
-    ``"<what> must be a positive integer or None, got <value>"``.  The one check of step
-    budgets, caps, time limits and learning budgets; the plain-``int`` case costs one type test.
+    ``"<what> must be a positive integer[ or None], got <value>"``.  The one check of step
+    budgets, caps, time limits, counts and sizes; the plain-``int`` case costs one type test.
     """
-    if value is None or (type(value) is int and value >= 1):
+    if type(value) is int and value >= 1 or (value is None and optional):
         return value
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{what} must be a positive integer or None, got {value!r}")
+        raise ValueError(f"{what} must be a positive integer{' or None' if optional else ''}, got {value!r}")
     return int(value)
 
 

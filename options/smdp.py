@@ -82,9 +82,7 @@ def evaluate(learner: Learner, env: OptionsEnv, n_episodes: int, deterministic: 
 
     ``seed`` seeds the first reset only (later resets continue the world's generator).
     """
-    n_episodes = check_count(n_episodes, "n_episodes")
-    if n_episodes is None:
-        raise ValueError("n_episodes must be a positive integer, got None")
+    n_episodes = check_count(n_episodes, "n_episodes", optional=False)
 
     def choose(obs: Any, mask: np.ndarray) -> int:
         return int(learner.predict(obs, mask, deterministic=deterministic)[0])

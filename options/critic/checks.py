@@ -11,23 +11,16 @@ from __future__ import annotations
 import math
 from typing import Any
 
-import numpy as np
+from ..option import check_count
 
-__all__ = ["positive_int", "check_shared", "check_option"]
-
-
-def positive_int(name: str, value: Any) -> int:
-    """``value`` as an ``int`` if it is a positive integer, else ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
+__all__ = ["check_shared", "check_option"]
 
 
 def check_shared(cfg: Any) -> None:
     """Checks common to both configs: ``n_options``, ``gamma``, ``epsilon``, ``temperature``,
     ``termination_reg``, ``max_steps`` (the integer fields are normalised to ``int``)."""
-    cfg.n_options = positive_int("n_options", cfg.n_options)
-    cfg.max_steps = positive_int("max_steps", cfg.max_steps)
+    cfg.n_options = check_count(cfg.n_options, "n_options", optional=False)
+    cfg.max_steps = check_count(cfg.max_steps, "max_steps", optional=False)
     if not 0.0 <= cfg.gamma <= 1.0:
         raise ValueError(f"gamma must lie in [0, 1], got {cfg.gamma!r}")
     if not 0.0 <= cfg.epsilon <= 1.0:
