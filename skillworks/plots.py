@@ -1,4 +1,5 @@
-"""Learning curves with a 95% confidence band over seeds, and Markdown summary tables.
+"""Learning curves with a 95% confidence band over seeds, and Markdown summary tables (IQM with a
+stratified-bootstrap interval).
 
 Curves are smoothed by a trailing moving average (window stated in the y label), with the raw
 mean over seeds drawn faint behind; fractions are clipped to [0, 1]; raw metric keys are shown
@@ -16,6 +17,8 @@ import re
 from pathlib import Path
 
 import numpy as np
+
+from .stats import interval, iqm
 
 __all__ = ["LABELS", "FRACTIONS", "label", "mean_ci", "moving_average", "auto_window", "draw_curves",
            "curves_figure", "plot_curves", "summary_table"]
@@ -249,20 +252,21 @@ def plot_curves(curves: dict[str, np.ndarray], path: str | os.PathLike, xlabel: 
 
 
 def summary_table(finals: dict[str, np.ndarray], metric: str = "final", digits: int = 3) -> str:
-    """Markdown table: one row per variant with ``mean ± 95% CI half width`` and ``n`` seeds.
+    """Markdown table: one row per variant with ``IQM [low, high]`` (the interquartile mean over seeds
+    and its 95 % stratified-bootstrap interval, :mod:`skillworks.stats`), the mean, and ``n`` seeds.
 
     NaN entries (e.g. failed seeds) are left out of that variant's statistics.
     """
     if not finals:
         raise ValueError("summary_table needs at least one variant")
-    lines = [f"| variant | {metric} (mean ± 95% CI) | n seeds |", "|---|---|---|"]
+    lines = [f"| variant | {metric}: IQM [95% CI] | mean | n seeds |", "|---|---|---|---|"]
     for name, values in finals.items():
         values = np.asarray(values, dtype=float).ravel()
         values = values[~np.isnan(values)]
         if values.size == 0:
-            cell = "—"
-        else:
-            mean, half, _ = mean_ci(values)
-            cell = f"{float(mean):.{digits}g}" if np.isnan(half) else f"{float(mean):.{digits}g} ± {float(half):.{digits}g}"
-        lines.append(f"| {name} | {cell} | {values.size} |")
+            lines.append(f"| {name} | — | — | 0 |")
+            continue
+        ci = interval(values, iqm)
+        lines.append(f"| {name} | {ci.point:.{digits}g} [{ci.low:.{digits}g}, {ci.high:.{digits}g}] "
+                     f"| {float(values.mean()):.{digits}g} | {values.size} |")
     return "\n".join(lines) + "\n"

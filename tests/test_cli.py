@@ -302,4 +302,4 @@ def test_ablate_lists_and_prints_suites(tmp_path, capsys):
     assert cli.main(["ablate", "hallway-options", "--print", "--seeds", "3"]) == 0
     path = tmp_path / "suite.toml"
     path.write_text(capsys.readouterr().out)
-    assert load_spec(path) == suite("hallway-options", seeds=3)
+    assert load_spec(path).to_dict() == suite("hallway-options", seeds=3).to_dict() | {"name": "my-hallway-options"}

@@ -16,6 +16,7 @@ import pytest
 from scipy import stats
 
 from skillworks.plots import mean_ci, plot_curves, summary_table
+from skillworks.stats import interval, iqm
 from skillworks.runs import CsvLog, RunFolder, RunFolderError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -171,12 +172,16 @@ def test_plot_curves_writes_png_and_checks_shapes(tmp_path):
         plot_curves({"a": np.zeros((2, 3))}, tmp_path / "x.png", x=np.arange(2))
 
 
-def test_summary_table_is_markdown_with_ci_and_counts():
-    text = summary_table({"options": np.array([1.0, 2.0, 3.0]), "prims": np.array([4.0, np.nan])}, metric="steps")
-    half = stats.t.ppf(0.975, 2) * np.std([1, 2, 3], ddof=1) / np.sqrt(3)
+def test_summary_table_is_markdown_with_iqm_interval_and_counts():
+    values = np.array([1.0, 2.0, 3.0, 4.0])
+    text = summary_table({"options": values, "prims": np.array([4.0, np.nan]), "none": np.array([np.nan])},
+                         metric="steps")
+    ci = interval(values, iqm)
+    assert ci.point == 2.5                                     # the mean of the middle half (2, 3)
     assert text.splitlines() == [
-        "| variant | steps (mean ± 95% CI) | n seeds |", "|---|---|---|",
-        f"| options | 2 ± {half:.3g} | 3 |", "| prims | 4 | 1 |"]
+        "| variant | steps: IQM [95% CI] | mean | n seeds |", "|---|---|---|---|",
+        f"| options | 2.5 [{ci.low:.3g}, {ci.high:.3g}] | 2.5 | 4 |", "| prims | 4 [4, 4] | 4 | 1 |",
+        "| none | — | — | 0 |"]
 
 
 def test_log_many_and_prune_incomplete_batches(tmp_path):

@@ -67,6 +67,11 @@ def run(config: FakeConfig, run_dir=None, progress: bool = True) -> dict:
     return {"final": returns[-1], "mean": float(np.mean(returns)), "returns": returns}
 
 
+def run_keywords(config: FakeConfig, run_dir=None, *, tensorboard: bool = True) -> dict:
+    """The fake example taking ``tensorboard=``: it returns what it was given as a column."""
+    return {**run(config, run_dir), "tensorboard": tensorboard}
+
+
 def spec_dict(**extra) -> dict:
     data = {"example": "tests.test_sweep:run", "seeds": 4, "base": {"episodes": 6},
             "variants": {"up": {"mode": "up"}, "down": {"mode": "down", "drift": 0.3}, "flat": {"drift": 0}}}
@@ -105,13 +110,13 @@ def test_reference_sweep_matches_direct_runs(reference, tmp_path):
 
 @pytest.mark.parametrize("variants, message", [
     ({"a": {"episods": 3}}, "unknown key 'episods'.*did you mean 'episodes'"),
-    ({"a": {"episodes": "3"}}, r"variants\.a\.episodes: expected an int, got str"),
+    ({"a": {"episodes": "3"}}, r"\[variants\.a\] episodes: expected an int, got str"),
     ({"a": {"episodes": 2.5}}, "expected an int, got float"),
     ({"a": {"episodes": True}}, "expected an int, got bool"),
     ({"a": {"mode": "sideways"}}, "'sideways' is not one of"),
     ({"a": {"sizes": [1, "x"]}}, r"sizes\[1\]: expected an int"),
     ({"a": {"episodes": 0}}, "rejects these values: episodes must be"),
-    ({"a": {"seed": 3}}, "set by 'seeds'"),
+    ({"a": {"seed": 3}}, r"\[variants\.a\]: 'seed' is set by the top-level 'seeds'"),
     ({"bad/name": {}}, "variant name"),
 ])
 def test_bad_variant_is_refused_before_anything_runs(tmp_path, variants, message):
@@ -134,6 +139,69 @@ def test_bad_variant_is_refused_before_anything_runs(tmp_path, variants, message
 def test_bad_sweep_file_is_refused(tmp_path, patch, message):
     with pytest.raises(SweepConfigError, match=message):
         Sweep(SweepSpec.from_dict(spec_dict(**patch)), tmp_path / "s", progress=False)
+
+
+@pytest.mark.parametrize("patch, message", [
+    # a typo in [base] names [base], the key, the closest field and the fields one may set
+    ({"base": {"episods": 3}}, r"^\[base\]: unknown key 'episods' for FakeConfig \(did you mean 'episodes'\?\); "
+                               r"fields are \['delay', 'drift', 'episodes', 'fail', 'mode', 'sizes'\]$"),
+    ({"base": {"mode": "sideways"}}, r"^\[base\] mode: 'sideways' is not one of \['up', 'down'\]$"),
+    ({"base": {"drift": "x"}}, r"^\[base\] drift: expected a float, got str 'x'$"),
+    # a value [base] alone is refused for is charged to [base], not to the first variant
+    ({"base": {"episodes": 0}}, r"^\[base\]: FakeConfig rejects these values: episodes must be ≥ 1, got 0$"),
+    # a typo in a variant names that variant, quoted as TOML quotes it
+    ({"variants": {"ok": {}, "A+H": {"moed": "up"}}}, r"^\[variants\.\"A\+H\"\]: unknown key 'moed' .*'mode'"),
+    ({"variants": {"ok": {}, "v2": {"episodes": 0}}}, r"^\[variants\.v2\]: FakeConfig rejects these values"),
+])
+def test_errors_name_the_section_the_key_and_the_choices(patch, message):
+    with pytest.raises(SweepConfigError, match=message):
+        SweepSpec.from_dict(spec_dict(**patch)).configs()
+
+
+def test_a_variant_that_repairs_base_is_charged_to_the_variant_that_breaks_it():
+    data = spec_dict(base={"episodes": 0}, variants={"fixed": {"episodes": 3}})
+    assert {c.episodes for c in SweepSpec.from_dict(data).configs().values()} == {3}
+    data = spec_dict(variants={"fine": {}, "bad": {"episodes": -2}})
+    with pytest.raises(SweepConfigError, match=r"^\[variants\.bad\]: FakeConfig rejects these values: episodes "
+                                               r"must be ≥ 1, got -2$"):
+        SweepSpec.from_dict(data).configs()
+
+
+@pytest.mark.parametrize("patch, message", [
+    ({"base": {"seeds": 1}}, r"sweep: \[base\]: 'seeds' may not be set here: the top-level 'seeds' are the "
+                             r"sweep's seeds .* write the sweep's seeds at the top level, e.g. seeds = 10"),
+    ({"variants": {"a": {"seeds": 3}}}, r"\[variants\.a\]: 'seeds' may not be set here"),
+    ({"base": {"seed": 4}}, r"\[base\]: 'seed' is set by the top-level 'seeds' .* e\.g\. seeds = \[4\]"),
+    ({"seed_field": "drift", "base": {"drift": 0.5}}, r"\[base\]: 'drift' is set by the top-level 'seeds'"),
+    ({"seed": 3}, r"unknown key\(s\) \['seed'\] at the top level \(did you mean 'seeds'\?\).*config fields go "
+                  r"in \[base\] or \[variants\.<name>\]"),
+    ({"episodes": 3}, r"unknown key\(s\) \['episodes'\] at the top level; .*config fields go in \[base\]"),
+])
+def test_seeds_have_one_meaning_and_other_spellings_say_what_to_write(patch, message):
+    with pytest.raises(SweepConfigError, match=message):
+        SweepSpec.from_dict(spec_dict(**patch))
+
+
+def test_each_cell_runs_one_seed_of_the_sweep():
+    from skillworks.experiments.hallway import HallwayConfig
+
+    data = {"example": "hallway", "seeds": [3, 5], "base": {"episodes": 7}, "variants": {"A": {"option_sets": ["A"]}}}
+    configs = SweepSpec.from_dict(data).configs()
+    assert configs == {("A", s): HallwayConfig(option_sets=("A",), episodes=7, seeds=1, seed=s) for s in (3, 5)}
+    with pytest.raises(SweepConfigError, match=r"fields are \[.*'episodes'.*\]$") as info:
+        SweepSpec.from_dict({**data, "base": {"episode": 7}}).configs()
+    assert "'seed'" not in str(info.value) and "'seeds'" not in str(info.value)   # not offered: the sweep sets them
+    # a config without a seeds field is left as it is
+    assert all(not hasattr(c, "seeds") for c in SweepSpec.from_dict(spec_dict()).configs().values())
+
+
+def test_to_toml_writes_range_seeds_as_a_count(tmp_path):
+    for seeds, written in ((4, "seeds = 4\n"), ([0, 3, 7], "seeds = [\n    0,\n    3,\n    7,\n]\n")):
+        spec = SweepSpec.from_dict(spec_dict(seeds=seeds, name="t"))
+        text = spec.to_toml()
+        assert written in text
+        (tmp_path / "t.toml").write_text(text)
+        assert load_spec(tmp_path / "t.toml") == spec
 
 
 def test_toml_and_json_files_parse_to_the_same_spec(tmp_path):
@@ -406,3 +474,73 @@ def test_kitchen_suite_runs_and_matches_a_direct_call(tmp_path):
     assert row["cleared_final"] == direct["cleared_final"] and row["learn_steps"] == direct["learn_steps"]
     saved = json.loads((out / "runs" / "push" / "seed_0" / "result.json").read_text())
     assert saved["curves"]["eval_steps"] == direct["eval_steps"].tolist()
+
+
+# --------------------------------------------------------------------------- keywords, names, folders
+
+def test_keywords_go_only_to_functions_with_a_parameter_of_that_name():
+    from skillworks.sweep.tasks import keywords
+
+    def plain(config, run_dir): ...
+    def both(config, run_dir, progress=True, *, tensorboard=True): ...
+    def positional(config, run_dir, tensorboard, /): ...
+    def catch_all(config, run_dir, **kwargs): ...
+    given = {"progress": False, "tensorboard": False}
+    assert keywords(plain, **given) == {} and keywords(both, **given) == given
+    assert keywords(positional, **given) == {} and keywords(catch_all, **given) == {}
+    assert keywords(run, **given) == {"progress": False}
+
+
+@pytest.mark.parametrize("tensorboard", [True, False])
+def test_the_sweeps_tensorboard_choice_reaches_cells_that_take_it(tmp_path, tensorboard):
+    data = spec_dict(example="tests.test_sweep:run_keywords", seeds=1)
+    Sweep(SweepSpec.from_dict(data), tmp_path / "k", workers=1, progress=False, tensorboard=tensorboard).run()
+    assert [r["tensorboard"] for r in CsvLog(tmp_path / "k" / "results.csv").rows()] == [tensorboard] * 3
+    # a function without the keyword runs either way
+    report = Sweep(SweepSpec.from_dict(spec_dict(seeds=1)), tmp_path / "p", workers=1, progress=False,
+                   tensorboard=tensorboard).run()
+    assert report["finished"] == 3 and not report["failed"]
+    with pytest.raises(TypeError, match="tensorboard must be a bool, got str 'no'"):
+        Sweep(SweepSpec.from_dict(data), tmp_path / "x", tensorboard="no")
+
+
+def test_default_folder_of_a_named_sweep_carries_its_name(tmp_path, monkeypatch, capsys):
+    from skillworks import cli
+
+    monkeypatch.chdir(tmp_path)
+    spec = tmp_path / "mine.json"
+    spec.write_text(json.dumps(spec_dict(seeds=1, name="mine")))
+    assert cli.main(["ablate", str(spec), "--workers", "1", "--quiet"]) == 0
+    folders = [p.name for p in (tmp_path / "runs").iterdir()]
+    assert len(folders) == 1 and folders[0].startswith("ablate-mine-"), folders
+    assert json.loads((tmp_path / "runs" / folders[0] / "config.json").read_text())["name"] == "mine"
+
+
+def test_print_names_the_copy_afresh_and_a_file_may_not_take_a_suites_name(tmp_path, capsys):
+    import tomllib
+
+    from skillworks import cli
+    from skillworks.experiments.ablations import SUITES, copy_name, suite
+
+    for name in SUITES:
+        assert cli.main(["ablate", name, "--print"]) == 0
+        text = capsys.readouterr().out
+        data = tomllib.loads(text)
+        assert data["name"] == copy_name(name) == f"my-{name}" and data["name"] not in SUITES
+        assert text.startswith("# sweep file generated from the built-in suite")
+        path = tmp_path / f"{name}.toml"
+        path.write_text(text)
+        assert load_spec(path).to_dict() == {**suite(name).to_dict(), "name": f"my-{name}"}
+    clash = tmp_path / "clash.toml"
+    clash.write_text((tmp_path / "hallway-options.toml").read_text().replace('"my-hallway-options"',
+                                                                             '"hallway-options"'))
+    assert cli.main(["ablate", str(clash), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert "name 'hallway-options' is the built-in suite's" in err and "name = 'my-hallway-options'" in err
+    assert not (tmp_path / "o").exists()
+    # a sweep file is printed as it is: its own name, no header
+    mine = tmp_path / "mine.json"
+    mine.write_text(json.dumps(spec_dict(seeds=2, name="mine")))
+    assert cli.main(["ablate", str(mine), "--print"]) == 0
+    assert tomllib.loads(capsys.readouterr().out) == {**spec_dict(seeds=2, name="mine"), "seed_field": "seed",
+                                                      "retries": 2}

@@ -221,3 +221,67 @@ def test_continuous_world_cli_no_tensorboard(tmp_path):
     assert not events(tmp_path / "off") and (tmp_path / "off" / "metrics.csv").exists()
     assert hallway.main(argv + ["--out", str(tmp_path / "on")]) == 0
     assert_events_match_csv(tmp_path / "on")
+
+
+# --------------------------------------------------------------------------- the commands themselves
+
+def all_events(folder: Path) -> list[Path]:
+    return sorted(folder.rglob("events.out.tfevents.*"))
+
+
+def assert_has_scalars(folder: Path) -> None:
+    """``folder`` holds an event file, read back with at least one scalar event."""
+    assert events(folder), f"no event file in {folder}"
+    got = scalars(folder)
+    assert got and all(got.values()), f"no scalars in the events of {folder}"
+
+
+def test_skillworks_hallway_run_folder_holds_scalars_and_no_tensorboard_none(tmp_path, capsys):
+    from skillworks import cli
+
+    argv = ["hallway", "--seeds", "1", "--episodes", "3", "--goals", "G1", "--no-planning", "--no-plots",
+            "--workers", "1", "--quiet"]
+    assert cli.main(argv + ["--out", str(tmp_path / "on")]) == 0
+    assert_has_scalars(tmp_path / "on")
+    assert_events_match_csv(tmp_path / "on")
+    assert cli.main(argv + ["--out", str(tmp_path / "off"), "--no-tensorboard"]) == 0
+    assert (tmp_path / "off" / "metrics.csv").exists() and not all_events(tmp_path / "off")
+
+
+def test_skillworks_kitchen_run_folder_holds_scalars_and_no_tensorboard_none(tmp_path, capsys):
+    from skillworks import cli
+
+    argv = ["kitchen", "--mode", "push", "--seeds", "1", "--no-gif", "--episodes", "2", "--eval-every", "2",
+            "--eval-episodes", "1", "--heldout-starts", "1", "--max-episode-steps", "60", "--quiet"]
+    assert cli.main(argv + ["--out", str(tmp_path / "on")]) == 0
+    assert_has_scalars(tmp_path / "on")
+    assert_events_match_csv(tmp_path / "on")
+    assert cli.main(argv + ["--out", str(tmp_path / "off"), "--no-tensorboard"]) == 0
+    assert (tmp_path / "off" / "metrics.csv").exists() and not all_events(tmp_path / "off")
+
+
+def test_skillworks_ablate_cells_hold_scalars_and_no_tensorboard_none(tmp_path, capsys):
+    """The walk a user takes: ``--print`` a suite to a file, edit it (fewer episodes), run it."""
+    import tomllib
+
+    import tomli_w
+
+    from skillworks import cli
+
+    assert cli.main(["ablate", "hallway-estimators", "--print"]) == 0
+    data = tomllib.loads(capsys.readouterr().out)
+    data["base"]["episodes"] = 3
+    data["variants"] = {k: data["variants"][k] for k in ("mc", "td0")}
+    spec = tmp_path / "my.toml"
+    spec.write_text(tomli_w.dumps(data), encoding="utf-8")
+    argv = ["ablate", str(spec), "--seeds", "1", "--workers", "1", "--quiet"]
+    assert cli.main(argv + ["--out", str(tmp_path / "on")]) == 0
+    cells = sorted(p.parent for p in (tmp_path / "on" / "runs").rglob("metrics.csv"))
+    assert [c.relative_to(tmp_path / "on" / "runs").as_posix() for c in cells] == ["mc/seed_0", "td0/seed_0"]
+    for cell in cells:
+        assert_has_scalars(cell)
+        assert_events_match_csv(cell)
+    assert not events(tmp_path / "on")              # the sweep's own folder logs no rows
+    assert cli.main(argv + ["--out", str(tmp_path / "off"), "--no-tensorboard"]) == 0
+    assert len(list((tmp_path / "off" / "runs").rglob("metrics.csv"))) == 2
+    assert not all_events(tmp_path / "off")

@@ -5,9 +5,18 @@ A suite is a sweep spec (see :mod:`skillworks.sweep`) kept here by name::
     skillworks ablate --list                     # the suites and what they compare
     skillworks ablate hallway-options            # options vs primitives, 10 seeds, local processes
     skillworks ablate hallway-options --seeds 30 --workers 2
-    skillworks ablate hallway-options --print > my.toml   # start a sweep file from a suite
+    skillworks ablate hallway-options --print > my.toml   # start a sweep file from a suite (named my-hallway-options)
     skillworks ablate my.toml --backend ray --ray-address auto
     skillworks ablate my.toml --out runs/my --summarize   # plots + summary.md of a partial sweep
+    skillworks ablate hallway-options --no-tensorboard    # no TensorBoard events in the cells' run folders
+
+``--print`` of a suite writes its sweep file (through ``tomli_w``) under a fresh name,
+``my-<suite>``: the default folder of a sweep is ``runs/ablate-<name>-<time>``, and a folder
+holds one spec, so the edited copy never lands in, or is refused by, the suite's folder.
+The suites' names are theirs alone: a sweep file named like a built-in suite is refused.
+Each cell runs one seed of the sweep (:mod:`skillworks.sweep.spec`: the cell's
+``seeds`` field is 1); every cell writes TensorBoard events into its run folder unless
+``--no-tensorboard``.
 
 ``hallway-options`` and ``hallway-highlevel`` sweep :class:`skillworks.experiments.hallway.HallwayConfig`
 through :func:`hallway`, which runs one seed of the replication's learning part and returns,
@@ -48,7 +57,7 @@ if TYPE_CHECKING:  # the sweep imports the kitchen experiment only when a kitche
     import skillworks.experiments.kitchen
 
 __all__ = ["SUITES", "PredictionConfig", "AblateArgs", "exact_policy_values", "hallway", "kitchen", "prediction",
-           "suite", "main"]
+           "suite", "copy_name", "main"]
 
 
 def hallway(config: HallwayConfig, run_dir: str | os.PathLike | None = None, progress: bool = False,
@@ -189,7 +198,7 @@ def kitchen(config: skillworks.experiments.kitchen.KitchenConfig, run_dir: str |
             "learn_steps": float(np.mean(summary["learn_steps"])), "cleared": cleared, "eval_steps": steps}
 
 
-_HALLWAY_BASE = {"seeds": 1, "workers": 1, "planning": False, "goals": ["G1", "G2"], "episodes": 200}
+_HALLWAY_BASE = {"workers": 1, "planning": False, "goals": ["G1", "G2"], "episodes": 200}
 
 SUITES: dict[str, dict[str, Any]] = {
     "hallway-options": {
@@ -236,7 +245,7 @@ SUITES: dict[str, dict[str, Any]] = {
                        "SMDP Q-learning over the shipped skills' options",
         "example": "skillworks.experiments.ablations:kitchen",
         "seeds": 5,
-        "base": {"seeds": 1, "gif": False, "episodes": 100},
+        "base": {"gif": False, "episodes": 100},
         "variants": {
             "grip": {"mode": "grip"},
             "push": {"mode": "push"},
@@ -257,6 +266,11 @@ def suite(name: str, seeds: int | None = None) -> SweepSpec:
     return SweepSpec.from_dict(data, source=f"suite {name}")
 
 
+def copy_name(name: str) -> str:
+    """The name ``--print`` gives a copy of the suite ``name``: ``my-<name>``, never a suite's own."""
+    return f"my-{name}"
+
+
 def _status(name: str) -> str:
     try:
         suite(name).configs()
@@ -275,7 +289,7 @@ class AblateArgs(SweepArgs):
     list_suites: Annotated[bool, tyro.conf.arg(name="list")] = False
     """List the built-in suites and exit."""
     print_toml: Annotated[bool, tyro.conf.arg(name="print")] = False
-    """Print the suite (or file) as a TOML sweep file and exit."""
+    """Print the suite (named afresh: my-<suite>) or the file as a TOML sweep file and exit."""
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -292,10 +306,19 @@ def main(argv: list[str] | None = None) -> int:
         if args.spec is None:
             raise UsageError("give a suite name or a sweep file (see --list)")
         try:
-            spec = suite(args.spec) if args.spec in SUITES else load_spec(args.spec)
+            builtin = args.spec in SUITES
+            spec = suite(args.spec) if builtin else load_spec(args.spec)
+            if not builtin and spec.name in SUITES:
+                raise UsageError(f"{args.spec}: name {spec.name!r} is the built-in suite's; give the file its "
+                                 f"own name, e.g. name = {copy_name(spec.name)!r}")
             spec = with_seeds(spec, args.seeds, args.seed)
             if args.print_toml:
-                print(spec.to_toml(f"sweep file generated from the built-in suite {spec.name!r}"), end="")
+                header = None
+                if builtin:
+                    spec = dataclasses.replace(spec, name=copy_name(spec.name))
+                    header = (f"sweep file generated from the built-in suite {args.spec!r}; named {spec.name!r} "
+                              f"so that its runs never mix with the suite's")
+                print(spec.to_toml(header), end="")
                 return 0
             return run_spec(spec, args, "ablate")
         except (SweepConfigError, RunFolderError) as e:

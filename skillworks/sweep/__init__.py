@@ -23,6 +23,12 @@ once ``result.json`` is written, and only then gets its row; a re-started sweep 
 partial folders, adopts finished folders that lack a row, and runs what is missing — so a
 SIGTERM/SIGKILL of the runner neither loses nor duplicates a row.
 
+Seeds: the top-level ``seeds`` are the sweep's, and each (variant, seed) cell runs one of them
+(a config's own ``seeds`` count is set to 1; ``seeds`` in ``[base]`` or a variant is an error
+that says so) — :mod:`~skillworks.sweep.spec`.  TensorBoard: every cell whose function takes a
+``tensorboard`` keyword is passed the sweep's choice (``Sweep(tensorboard=...)``,
+``--no-tensorboard``), so by default each ``runs/<variant>/seed_<s>`` holds TensorBoard events.
+
 What runs: a sweep file's ``example`` is a registered name (:data:`~skillworks.sweep.spec.EXPERIMENTS`,
 :func:`~skillworks.sweep.spec.register_experiment`) or an explicit ``"package.module:function"``;
 anything else is refused before any import.  One sweep per folder at a time (the folder's lock).

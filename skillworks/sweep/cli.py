@@ -2,8 +2,9 @@
 
 A sweep file (TOML or JSON) names the example, base overrides, variants and seeds::
 
+    name = "my-hallway"                                    # optional; in the default folder's name
     example = "skillworks.experiments.ablations:hallway"   # or "hallway", or "package.module:function"
-    seeds = 10                                             # range(10), or a list [0, 3, 7]
+    seeds = 10                                             # the sweep's seeds: range(10), or [0, 3, 7]
     [base]
     episodes = 200
     [variants.A]
@@ -12,8 +13,11 @@ A sweep file (TOML or JSON) names the example, base overrides, variants and seed
     option_sets = ["H"]
 
 Every key is checked against the example's config dataclass before anything runs.
-``--out`` names the sweep folder; running again with the same ``--out`` resumes an
-interrupted sweep.  ``results.csv``, ``plots/`` and ``summary.md`` are in the folder.
+``--out`` names the sweep folder (default ``runs/<command>-<name>-<time>``, or
+``runs/<command>-<time>`` for a sweep without a name); running again with the same ``--out``
+resumes an interrupted sweep.  ``results.csv``, ``plots/`` and ``summary.md`` are in the folder.
+Each cell's run folder gets TensorBoard events unless ``--no-tensorboard``
+(:class:`~skillworks.sweep.runner.Sweep`: only cells whose function takes ``tensorboard=``).
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ class SweepArgs:
     spec: Annotated[str | None, tyro.conf.Positional, tyro.conf.arg(metavar="FILE")] = None
     """Sweep file (.toml or .json)."""
     out: Annotated[Path | None, tyro.conf.arg(metavar="DIR")] = None
-    """Sweep folder (default runs/<command>-<time>); an existing one resumes the sweep it holds."""
+    """Sweep folder (default runs/<command>-<sweep name>-<time>); an existing one resumes the sweep it holds."""
     backend: Literal["local", "ray"] = "local"
     """local: worker processes on this machine; ray: one Ray task per run."""
     workers: int | None = None
@@ -52,11 +56,13 @@ class SweepArgs:
     summarize: bool = False
     """Only write plots and summary.md from what the --out folder holds (partial sweeps too)."""
     seeds: int | None = None
-    """Number of seeds (overrides the spec's)."""
+    """Number of the sweep's seeds, each cell running one (overrides the spec's)."""
     seed: int | None = None
     """First seed: the seeds become seed, seed+1, … (overrides the spec's)."""
     quiet: bool = False
     """No progress bar."""
+    tensorboard: bool = True
+    """TensorBoard scalars in every cell's run folder (when its function takes tensorboard=; needs tensorboard)."""
 
     def __post_init__(self):
         if self.workers is not None and self.workers < 1:
@@ -82,9 +88,9 @@ def run_spec(spec: SweepSpec, args: SweepArgs, command: str) -> int:
             raise UsageError("--summarize reads a sweep folder: give it with --out")
         print(summarize(args.out))
         return 0
-    out = args.out if args.out is not None else default_run_dir(command)
+    out = args.out if args.out is not None else default_run_dir(f"{command}-{spec.name}" if spec.name else command)
     sweep = Sweep(spec, out, backend=args.backend, workers=args.workers, ray_address=args.ray_address,
-                  progress=not args.quiet)
+                  progress=not args.quiet, tensorboard=args.tensorboard)
     try:
         report = sweep.run()
     except (KeyboardInterrupt, Interrupted):

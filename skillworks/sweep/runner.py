@@ -34,14 +34,24 @@ class Interrupted(Exception):
 
 
 class Sweep:
-    """Run a :class:`SweepSpec` into ``out``; resumable, retrying, local or Ray."""
+    """Run a :class:`SweepSpec` into ``out``; resumable, retrying, local or Ray.
+
+    ``tensorboard`` is passed to every cell's function that takes a ``tensorboard`` keyword
+    (:func:`~skillworks.sweep.tasks.keywords`): ``True`` (the default) writes TensorBoard
+    events into each run folder ``runs/<variant>/seed_<s>`` when tensorboard is importable.
+    It is a choice of this run, not part of the spec: a resumed sweep may change it.
+    """
 
     def __init__(self, spec: SweepSpec, out: str | os.PathLike, backend: str = "local",
-                 workers: int | None = None, ray_address: str | None = None, progress: bool = True):
+                 workers: int | None = None, ray_address: str | None = None, progress: bool = True,
+                 tensorboard: bool = True):
         if backend not in ("local", "ray"):
             raise SweepConfigError(f"unknown backend {backend!r}; choose 'local' or 'ray'")
+        if not isinstance(tensorboard, bool):
+            raise TypeError(f"tensorboard must be a bool, got {type(tensorboard).__name__} {tensorboard!r}")
         self.spec, self.out = spec, Path(out)
         self.backend, self.ray_address, self.progress = backend, ray_address, progress
+        self.tensorboard = tensorboard
         self.workers = workers or max(1, min(os.cpu_count() or 1, len(spec.seeds) * len(spec.variants)))
         self.configs = spec.configs()  # every check happens here, before anything runs or is written
 
@@ -87,7 +97,7 @@ class Sweep:
         def submit(key):
             previous[key] = previous.get(key, 0) + 1
             backend.submit(Task(self.spec.example, key[0], key[1], init_fields(self.configs[key]),
-                                 str(self.out.resolve()), sweep_id, previous[key]))
+                                 str(self.out.resolve()), sweep_id, previous[key], self.tensorboard))
 
         def on_term(signum, frame):
             raise Interrupted(signum)

@@ -5,8 +5,9 @@ dataclass (found as the annotation of ``run``'s first parameter, else the module
 ``CONFIG`` attribute, else its single ``*Config`` dataclass). A sweep file (JSON or TOML)
 names the example, base overrides, the variants and the seeds::
 
+    name = "my-hallway"            # optional: names the sweep (and its default folder runs/ablate-<name>-<time>)
     example = "hallway"            # a registered experiment (EXPERIMENTS); or explicit "package.module:function"
-    seeds = 10                     # range(10); or an explicit list [0, 1, 7]
+    seeds = 10                     # the sweep's seeds: range(10); or an explicit list [0, 1, 7]
     seed_field = "seed"            # config field that receives the seed (default "seed")
     retries = 2                    # extra attempts for a run that raises (default 2)
 
@@ -18,8 +19,20 @@ names the example, base overrides, the variants and the seeds::
     [variants.options]
     option_set = "hallway"
 
+Seeds have one meaning: the top-level ``seeds`` are the sweep's seeds, and each (variant,
+seed) cell runs exactly one of them — its config gets ``seed_field = <seed>`` and, when the
+config has its own ``seeds`` field (an ``int``: a count of runs, as
+:class:`~skillworks.experiments.hallway.HallwayConfig` has), ``seeds = 1``.  So ``seeds``
+(and the seed field) may not be set in ``[base]`` or in a variant: that is a
+:class:`SweepConfigError` saying to write ``seeds = N`` (or a list) at the top level.
+Ten seeds of a sweep are ten cells, each averaged over by the summary.
+
 Every key is checked against the config dataclass (unknown field, wrong type, and the
-dataclass's own ``__post_init__`` checks) before anything runs.
+dataclass's own ``__post_init__`` checks) before anything runs.  Errors name the section as
+TOML writes it (``[base]``, ``[variants.A]``, ``[variants."A+H"]``), the key, and the
+choices: the config's fields for an unknown key, the allowed values for a ``Literal``.  An
+override is charged to the section that holds it; a value the dataclass rejects in a merged
+config is charged to ``[base]`` when ``[base]`` alone is rejected the same way, else to the variant.
 
 What may run: ``example`` is either a name registered in :data:`EXPERIMENTS` (see
 :func:`register_experiment`) or the explicit form ``"package.module:function"`` — which
@@ -53,10 +66,11 @@ from pathlib import Path
 from typing import Any, Callable
 
 __all__ = ["SweepConfigError", "SweepSpec", "EXPERIMENTS", "register_experiment", "load_spec", "resolve_example",
-           "build_config", "init_fields", "check_name"]
+           "build_config", "check_overrides", "init_fields", "check_name", "section"]
 
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
 NAME_RULE = "1-64 characters of A-Z a-z 0-9 _ . + -, starting with a letter or digit"
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _TARGET = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
 
 EXPERIMENTS: dict[str, str | Callable[..., dict]] = {
@@ -93,7 +107,7 @@ def check_name(what: str, name: Any) -> str:
 def _check_seed(where: str, seed: Any) -> None:
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise SweepConfigError(f"{where} = {seed!r}: a seed must be an int ≥ 0")
-_SPEC_KEYS = {"example", "seeds", "variants", "base", "seed_field", "retries", "name"}
+_SWEEP_KEYS = {"example", "seeds", "variants", "base", "seed_field", "retries", "name"}
 
 
 class SweepConfigError(ValueError):
@@ -237,8 +251,20 @@ def init_fields(config: Any) -> dict[str, Any]:
     return {f.name: getattr(config, f.name) for f in dataclasses.fields(config) if f.init}
 
 
-def build_config(config_cls: type, overrides: dict[str, Any], where: str) -> Any:
-    """A ``config_cls`` instance with ``overrides`` checked (names, types) and applied."""
+def section(table: str, name: str | None = None) -> str:
+    """The TOML header of a sweep file's section: ``[base]``, ``[variants.A]``, ``[variants."A+H"]``."""
+    if name is None:
+        return f"[{table}]"
+    return f"[{table}.{name}]" if _BARE_KEY.fullmatch(name) else f"[{table}.{json.dumps(name)}]"
+
+
+def check_overrides(config_cls: type, overrides: dict[str, Any], where: str,
+                    hidden: tuple[str, ...] = ()) -> dict[str, Any]:
+    """``overrides`` checked against ``config_cls``'s fields (names, types, seeds) and coerced.
+
+    ``where`` is the section that holds them (:func:`section`); an unknown key names the
+    closest field and the fields one may set (all ``__init__`` fields but ``hidden``).
+    """
     fields = {f.name: f for f in dataclasses.fields(config_cls) if f.init}
     try:
         hints = typing.get_type_hints(config_cls)
@@ -247,17 +273,46 @@ def build_config(config_cls: type, overrides: dict[str, Any], where: str) -> Any
     values = {}
     for key, value in overrides.items():
         if key not in fields:
-            close = difflib.get_close_matches(key, list(fields), n=1)
+            choices = sorted(set(fields) - set(hidden))
+            close = difflib.get_close_matches(key, choices, n=1)
             hint = f" (did you mean {close[0]!r}?)" if close else ""
             raise SweepConfigError(f"{where}: unknown key {key!r} for {config_cls.__name__}{hint}; "
-                                   f"fields are {sorted(fields)}")
-        values[key] = _coerce(value, hints.get(key, Any), f"{where}.{key}")
+                                   f"fields are {choices}")
+        values[key] = _coerce(value, hints.get(key, Any), f"{where} {key}")
         if key == "seed" or key.endswith("_seed"):
-            _check_seed(f"{where}.{key}", values[key])
+            _check_seed(f"{where} {key}", values[key])
+    return values
+
+
+def _rejection(config_cls: type, values: dict[str, Any]) -> str | None:
+    """Why ``config_cls(**values)`` raises (its ``__post_init__`` checks), or ``None`` when it builds."""
     try:
-        return config_cls(**values)
+        config_cls(**values)
     except (TypeError, ValueError) as e:
-        raise SweepConfigError(f"{where}: {config_cls.__name__} rejects these values: {e}") from None
+        return str(e)
+    return None
+
+
+def build_config(config_cls: type, overrides: dict[str, Any], where: str) -> Any:
+    """A ``config_cls`` instance with ``overrides`` checked (:func:`check_overrides`) and applied."""
+    values = check_overrides(config_cls, overrides, where)
+    why = _rejection(config_cls, values)
+    if why is not None:
+        raise SweepConfigError(f"{where}: {config_cls.__name__} rejects these values: {why}")
+    return config_cls(**values)
+
+
+def _check_not_seeded(where: str, overrides: dict[str, Any], seed_field: str) -> None:
+    """Seeds come from the top-level ``seeds`` only: refuse ``seeds`` and the seed field in a section."""
+    if seed_field in overrides:
+        raise SweepConfigError(f"{where}: {seed_field!r} is set by the top-level 'seeds' (each cell runs one "
+                               f"of them); remove it and list the seeds at the top level, e.g. "
+                               f"seeds = [{overrides[seed_field]!r}]")
+    if "seeds" in overrides:
+        raise SweepConfigError(f"{where}: 'seeds' may not be set here: the top-level 'seeds' are the sweep's "
+                               "seeds and each cell runs one of them (a config's own 'seeds' count is set "
+                               "to 1); remove it and write the sweep's seeds at the top level, e.g. "
+                               "seeds = 10 or seeds = [0, 3, 7]")
 
 
 @dataclass
@@ -277,9 +332,12 @@ class SweepSpec:
         """Check the shape of a parsed sweep file (keys, seeds, variant names)."""
         if not isinstance(data, dict):
             raise SweepConfigError(f"{source}: a sweep is a table/object, got {type(data).__name__}")
-        unknown = sorted(set(data) - _SPEC_KEYS)
+        unknown = sorted(set(data) - _SWEEP_KEYS)
         if unknown:
-            raise SweepConfigError(f"{source}: unknown key(s) {unknown}; a sweep has {sorted(_SPEC_KEYS)}")
+            close = [m for key in unknown for m in difflib.get_close_matches(key, sorted(_SWEEP_KEYS), n=1)]
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise SweepConfigError(f"{source}: unknown key(s) {unknown} at the top level{hint}; a sweep has "
+                                   f"{sorted(_SWEEP_KEYS)}, and config fields go in [base] or [variants.<name>]")
         for key in ("example", "variants", "seeds"):
             if key not in data:
                 raise SweepConfigError(f"{source}: missing {key!r}")
@@ -297,23 +355,25 @@ class SweepSpec:
             _check_seed(f"{source}: seeds[{i}]", seed)
         if len(set(seeds)) != len(seeds):
             raise SweepConfigError(f"{source}: 'seeds' lists a seed twice: {seeds}")
-        variants = data["variants"]
-        if not isinstance(variants, dict) or not variants:
-            raise SweepConfigError(f"{source}: 'variants' must be a non-empty table of name → overrides")
-        for vname, overrides in variants.items():
-            check_name(f"{source}: variant name", vname)
-            if not isinstance(overrides, dict):
-                raise SweepConfigError(f"{source}: variant {vname!r} must be a table of overrides, "
-                                       f"got {type(overrides).__name__}")
-        base = data.get("base", {})
-        if not isinstance(base, dict):
-            raise SweepConfigError(f"{source}: 'base' must be a table of overrides")
         retries = data.get("retries", 2)
         if not isinstance(retries, int) or isinstance(retries, bool) or retries < 0:
             raise SweepConfigError(f"{source}: 'retries' must be an int ≥ 0, got {retries!r}")
         seed_field = data.get("seed_field", "seed")
         if not isinstance(seed_field, str) or not seed_field.isidentifier():
             raise SweepConfigError(f"{source}: 'seed_field' = {seed_field!r} must be a config field name")
+        base = data.get("base", {})
+        if not isinstance(base, dict):
+            raise SweepConfigError(f"{source}: [base] must be a table of overrides, got {type(base).__name__}")
+        _check_not_seeded(f"{source}: {section('base')}", base, seed_field)
+        variants = data["variants"]
+        if not isinstance(variants, dict) or not variants:
+            raise SweepConfigError(f"{source}: 'variants' must be a non-empty table of name → overrides")
+        for vname, overrides in variants.items():
+            check_name(f"{source}: variant name", vname)
+            if not isinstance(overrides, dict):
+                raise SweepConfigError(f"{source}: {section('variants', vname)} must be a table of overrides, "
+                                       f"got {type(overrides).__name__}")
+            _check_not_seeded(f"{source}: {section('variants', vname)}", overrides, seed_field)
         name = data.get("name")
         if name is not None:
             check_name(f"{source}: sweep name", name)
@@ -326,36 +386,55 @@ class SweepSpec:
     def to_toml(self, header: str | None = None) -> str:
         """The spec as a TOML sweep file (written by ``tomli_w``; ``load_spec`` reads it back to an equal spec).
 
-        ``header`` becomes a leading ``#`` comment line; an unset ``name`` is left out (TOML has no null).
+        ``header`` becomes leading ``#`` comment lines; an unset ``name`` is left out (TOML has no null);
+        seeds ``0, 1, …, n-1`` are written as the count ``seeds = n``.
         """
         import tomli_w
 
+        seeds = len(self.seeds) if self.seeds == list(range(len(self.seeds))) else list(self.seeds)
         data = {**({"name": self.name} if self.name is not None else {}), "example": self.example,
-                "seeds": list(self.seeds), "seed_field": self.seed_field, "retries": self.retries,
+                "seeds": seeds, "seed_field": self.seed_field, "retries": self.retries,
                 "base": dict(self.base), "variants": {k: dict(v) for k, v in self.variants.items()}}
         try:
             text = tomli_w.dumps(data)
         except TypeError as e:
             raise SweepConfigError(f"sweep {self.name or self.example!r} has no TOML form: {e}") from None
-        return (f"# {header}\n" if header else "") + text
+        comment = "".join(f"# {line}\n" for line in header.splitlines()) if header else ""
+        return comment + text
 
     def configs(self) -> dict[tuple[str, int], Any]:
-        """Every (variant, seed) config, validated against the example's dataclass (runs nothing)."""
+        """Every (variant, seed) config, validated against the example's dataclass (runs nothing).
+
+        A cell's config is ``[base]``, then the variant's overrides, then ``seed_field = seed``
+        and, when the config has an ``int`` field ``seeds``, ``seeds = 1`` (the module docstring).
+        """
         _, config_cls = resolve_example(self.example)
-        names = {f.name for f in dataclasses.fields(config_cls)}
+        names = {f.name for f in dataclasses.fields(config_cls) if f.init}
         if self.seed_field not in names:
             raise SweepConfigError(f"example {self.example!r}: {config_cls.__name__} has no seed field "
-                                   f"{self.seed_field!r}; set 'seed_field'")
+                                   f"{self.seed_field!r}; set 'seed_field' to one of {sorted(names)}")
+        try:
+            counts = typing.get_type_hints(config_cls).get("seeds") is int
+        except Exception:
+            counts = False
+        fixed = {"seeds": 1} if counts and "seeds" in names and self.seed_field != "seeds" else {}
+        hidden = (self.seed_field, *fixed)
+        _check_not_seeded(section("base"), self.base, self.seed_field)
+        base = check_overrides(config_cls, self.base, section("base"), hidden)
         out = {}
         for vname, overrides in self.variants.items():
-            if self.seed_field in overrides or self.seed_field in self.base:
-                raise SweepConfigError(f"variant {vname!r}: {self.seed_field!r} is set by 'seeds', not by overrides")
-            merged = {**self.base, **overrides}
-            build_config(config_cls, merged, f"variants.{vname}")
+            where = section("variants", vname)
+            _check_not_seeded(where, overrides, self.seed_field)
+            merged = {**base, **check_overrides(config_cls, overrides, where, hidden), **fixed}
             for seed in self.seeds:
-                _check_seed(f"variants.{vname}.{self.seed_field}", seed)
-                out[(vname, seed)] = build_config(config_cls, {**merged, self.seed_field: seed},
-                                                  f"variants.{vname}")
+                _check_seed(f"{where} {self.seed_field}", seed)
+                cell = {**merged, self.seed_field: seed}
+                why = _rejection(config_cls, cell)
+                if why is not None:
+                    alone = _rejection(config_cls, {**base, **fixed, self.seed_field: seed})
+                    owner = section("base") if alone == why else where
+                    raise SweepConfigError(f"{owner}: {config_cls.__name__} rejects these values: {why}")
+                out[(vname, seed)] = config_cls(**cell)
         return out
 
 

@@ -3,6 +3,12 @@
 :func:`execute` runs a :class:`Task` in a fresh ``seed_<s>.partial-<id>`` folder and renames
 it into place once ``result.json`` is written; a worker that does not see the sweep folder
 (no shared filesystem) runs in a temporary folder and ships its files back.
+
+Keywords: the example's function is called as ``run(config, run_dir, **keywords)`` where
+``keywords`` holds ``progress=False`` and ``tensorboard=<the sweep's choice>`` — each only
+when the function has a parameter of that name that can be passed by keyword (a
+``module:function`` of one's own need not take them; a function that does not take
+``tensorboard`` writes whatever it writes, so ``--no-tensorboard`` cannot turn it off).
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ import numpy as np
 from ..processes import worker_initializer
 from .spec import resolve_example
 
-__all__ = ["RESERVED", "Task", "execute", "worker_init"]
+__all__ = ["RESERVED", "Task", "execute", "keywords", "worker_init"]
 
 RESERVED = ("variant", "seed", "attempts", "seconds")
 
@@ -70,7 +76,8 @@ def worker_init(parent_pid: int | None = None) -> None:
 
 @dataclass(frozen=True)
 class Task:
-    """One run of a sweep: the example, the (variant, seed), the config's fields, where, which attempt."""
+    """One run of a sweep: the example, the (variant, seed), the config's fields, where, which attempt,
+    and whether the run writes TensorBoard events (passed as ``tensorboard=`` when ``run`` takes it)."""
 
     example: str
     variant: str
@@ -79,6 +86,15 @@ class Task:
     sweep_dir: str
     sweep_id: str
     attempt: int
+    tensorboard: bool = True
+
+
+def keywords(run: Any, **candidates: Any) -> dict[str, Any]:
+    """The ``candidates`` that ``run`` takes by keyword: those naming one of its parameters (not positional-only)."""
+    params = inspect.signature(run).parameters
+    return {name: value for name, value in candidates.items()
+            if name in params and params[name].kind not in (inspect.Parameter.POSITIONAL_ONLY,
+                                                             inspect.Parameter.VAR_POSITIONAL)}
 
 
 def execute(task: Task) -> dict[str, Any]:
@@ -99,7 +115,7 @@ def execute(task: Task) -> dict[str, Any]:
         run, config_cls = resolve_example(task.example)
         config = config_cls(**task.fields)
         partial.mkdir(parents=True, exist_ok=True)
-        kwargs = {"progress": False} if "progress" in inspect.signature(run).parameters else {}
+        kwargs = keywords(run, progress=False, tensorboard=task.tensorboard)
         t0 = time.perf_counter()
         result = run(config, partial, **kwargs)
         seconds = time.perf_counter() - t0
