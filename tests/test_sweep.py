@@ -544,3 +544,15 @@ def test_print_names_the_copy_afresh_and_a_file_may_not_take_a_suites_name(tmp_p
     assert cli.main(["ablate", str(mine), "--print"]) == 0
     assert tomllib.loads(capsys.readouterr().out) == {**spec_dict(seeds=2, name="mine"), "seed_field": "seed",
                                                       "retries": 2}
+
+
+def test_a_registered_function_from_no_importable_module_is_a_config_error(monkeypatch):
+    from skillworks.sweep import spec as spec_module
+
+    def run(config, run_dir=None):
+        return {}
+
+    run.__module__ = None                                  # as for a function defined in an exec'd block
+    monkeypatch.setitem(spec_module.EXPERIMENTS, "from-a-doc-block", run)
+    with pytest.raises(SweepConfigError, match="not defined in an importable module"):
+        resolve_example("from-a-doc-block")

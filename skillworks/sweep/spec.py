@@ -59,6 +59,7 @@ import inspect
 import json
 import os
 import re
+import sys
 import types
 import typing
 from dataclasses import dataclass, field
@@ -129,8 +130,11 @@ def resolve_example(name: str) -> tuple[Callable[..., dict], type]:
     target = EXPERIMENTS.get(check_example(name), name)
     if callable(target):
         run = target
-        module = importlib.import_module(run.__module__)
         func_name = getattr(run, "__name__", "run")
+        module = sys.modules.get(getattr(run, "__module__", None) or "")
+        if module is None:
+            raise SweepConfigError(f"example {name!r}: {func_name}() is not defined in an importable module; "
+                                   "define it in a module file and register or name it as 'module:function'")
     else:
         module_name, _, func_name = target.partition(":")
         try:

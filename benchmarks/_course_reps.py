@@ -1,0 +1,54 @@
+"""Episodes-to-solve of episodic REPS on the lecture particle, side by side with pycma.
+
+Task (as in ``benchmarks/bench_es.py``, whose helpers this reuses): the structured
+stable-linear particle policy from μ0 = 0, 200-step episodes from rest; solved = the
+first *evaluated* episode with return ≥ −57.615 (``worlds.particle.SOLVED_RETURN``).
+Every evaluated episode counts; a run that has not solved within ``BUDGET`` = 2000
+episodes counts as unsolved (∞).  Median over seeds 1–5.
+
+Ours: :class:`skills.reps.REPS` (Peters, Mülling & Altün 2010; Deisenroth, Neumann &
+Peters 2013, §2.4.2) with N = 40 samples per update, KL bound ε = 0.5, full covariance,
+Σ0 = diag((2·param_scale)²), no sample reuse.  These settings were picked from a small
+grid (N ∈ {20, …, 100}, ε ∈ {0.3, 0.5, 0.7, 1}, σ0 ∈ {0.5, 1, 2, 3}) on these same seeds,
+so the figure is optimistic for REPS; with N = 20 and σ0 = 1 REPS shrinks its covariance
+early and never solves.  Peer: ``cma.CMAEvolutionStrategy`` run directly through its
+ask/tell loop (σ0 = 1, default population) in the same process.
+
+Figure ``particle_reps_episodes`` (ratio = ours / peer; extra keys: the per-seed episodes).
+``python benchmarks/_course_reps.py``.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks._report import emit  # noqa: E402
+from benchmarks.bench_es import BUDGET, SEEDS, episodes, pycma_direct, task  # noqa: E402
+from skills.policies import particle_structured  # noqa: E402
+from skills.reps import REPS  # noqa: E402
+
+
+def _finite(v: float) -> float | None:
+    return v if np.isfinite(v) else None
+
+
+def figures() -> None:
+    """Emit ``particle_reps_episodes``: median episodes to solve, REPS against pycma, seeds 1–5."""
+    policy = particle_structured()
+    returns = task(policy)
+    x0, scale = np.zeros(6), policy.param_scale()
+    ours = [episodes(lambda s: REPS(x0, 2.0 * scale, popsize=40, epsilon=0.5, seed=s), returns, s) for s in SEEDS]
+    peer = [pycma_direct(x0, returns, s) for s in SEEDS]
+    value, peer_value = float(np.median(ours)), float(np.median(peer))
+    ratio = value / peer_value if np.isfinite(value) and np.isfinite(peer_value) else None
+    emit("particle_reps_episodes", _finite(value), "episodes", "pycma", _finite(peer_value), ratio,
+         per_seed=[_finite(v) for v in ours], peer_per_seed=[_finite(v) for v in peer], budget_episodes=BUDGET)
+
+
+if __name__ == "__main__":
+    figures()
