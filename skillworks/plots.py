@@ -5,9 +5,11 @@ Curves are smoothed by a trailing moving average (window stated in the y label),
 mean over seeds drawn faint behind; fractions are clipped to [0, 1]; raw metric keys are shown
 by their :data:`LABELS`.
 
-The band is the Student-t interval of the mean over ``n`` seeds:
-``mean ± t_{0.975, n-1} · s / sqrt(n)`` with ``s`` the sample standard deviation (ddof=1).
-With one seed there is no band (the mean is drawn alone).
+The band is the 95 % percentile-bootstrap interval of the mean over ``n`` seeds at every point
+(:func:`skillworks.stats.curve_band`: each of :data:`BAND_REPS` replicates resamples whole seeds, so
+it is the band of a curve), computed on the smoothed curves. With one seed there is no band (the mean
+is drawn alone). :func:`mean_ci` keeps the Student-t interval
+``mean ± t_{0.975, n-1} · s / sqrt(n)`` for the tables that report it.
 """
 
 from __future__ import annotations
@@ -18,9 +20,13 @@ from pathlib import Path
 
 import numpy as np
 
-from .stats import interval, iqm
+from .stats import curve_band, interval, iqm
+from .stats import mean as stats_mean
 
-__all__ = ["LABELS", "FRACTIONS", "label", "mean_ci", "moving_average", "auto_window", "draw_curves",
+BAND_REPS = 1000
+"""Bootstrap replicates of every curve band (the band's edges move by about 1 % of its width between seeds)."""
+
+__all__ = ["BAND_REPS", "LABELS", "FRACTIONS", "label", "mean_ci", "moving_average", "auto_window", "draw_curves",
            "curves_figure", "plot_curves", "summary_table"]
 
 
@@ -126,7 +132,7 @@ def draw_curves(ax, curves: dict[str, np.ndarray], xlabel: str = "episode", ylab
                 title: str | None = None, logy: bool = False, x: np.ndarray | None = None,
                 smooth: int | str | None = "auto", fraction: bool | None = None,
                 references: dict[str, np.ndarray] | None = None, band_alpha: float = 0.25) -> dict:
-    """Draw curves (seeds × points each) on ``ax``: the smoothed mean over seeds with a 95% t-band.
+    """Draw curves (seeds × points each) on ``ax``: the smoothed mean over seeds with a 95% bootstrap band.
 
     ``smooth``: the moving-average window (:func:`moving_average`, over the points of each seed,
     before the interval over seeds); ``"auto"`` is :func:`auto_window`, ``None`` or 1 none.  When
@@ -152,7 +158,9 @@ def draw_curves(ax, curves: dict[str, np.ndarray], xlabel: str = "episode", ylab
         if xs.shape != (array.shape[1],):
             raise ValueError(f"curve {name!r} has {array.shape[1]} points but x has {xs.size}")
         raw_mean = array.mean(axis=0)
-        mean, half, n = mean_ci(moving_average(array, window))
+        smoothed = moving_average(array, window)
+        n = smoothed.shape[0]
+        mean = smoothed.mean(axis=0)
         if fraction:
             raw_mean, mean = np.clip(raw_mean, 0, 1), np.clip(mean, 0, 1)
         (line,) = ax.plot(xs, mean, label=f"{name} (n={n} seed{'s' if n != 1 else ''})", linewidth=1.8, zorder=3,
@@ -163,7 +171,7 @@ def draw_curves(ax, curves: dict[str, np.ndarray], xlabel: str = "episode", ylab
         if window > 1:
             (raws[name],) = ax.plot(xs, raw_mean, color=line.get_color(), alpha=0.25, linewidth=0.7, zorder=1)
         if n >= 2:
-            low, high = mean - half, mean + half
+            _, low, high = curve_band(smoothed, stats_mean, reps=BAND_REPS)
             if fraction:
                 low, high = np.clip(low, 0, 1), np.clip(high, 0, 1)
             elif np.all(array >= 0):  # counts and errors: a band below 0 is no information
@@ -211,7 +219,7 @@ def draw_curves(ax, curves: dict[str, np.ndarray], xlabel: str = "episode", ylab
     if bands:
         from matplotlib.patches import Patch
 
-        handles.append(Patch(color="0.4", alpha=band_alpha, linewidth=0, label="95% CI over seeds (t)"))
+        handles.append(Patch(color="0.4", alpha=band_alpha, linewidth=0, label="95% CI over seeds (bootstrap)"))
     if len(handles) > 5:  # many curves: the legend goes right of the axes, off the data
         ax.legend(handles=handles, fontsize=8, frameon=False, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     else:

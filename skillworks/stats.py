@@ -179,7 +179,10 @@ def profile_band(scores, taus: Sequence[float], reps: int = 2000, confidence: fl
 def curve_band(curves, statistic: Statistic = iqm, reps: int = 2000, confidence: float = 0.95,
                seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A sample-efficiency curve: ``statistic`` at every point of ``curves (n_runs, n_points)`` or
-    ``(n_runs, n_tasks, n_points)``, with pointwise stratified-bootstrap bands ``(point, low, high)``."""
+    ``(n_runs, n_tasks, n_points)``, with pointwise stratified-bootstrap bands ``(point, low, high)``.
+
+    Each replicate resamples whole runs (the same runs at every point), so the band is that of a
+    curve, evaluated in chunks of points to bound the memory."""
     c = np.asarray(curves, dtype=float)
     if c.ndim == 2:
         c = c[:, None, :]
@@ -188,9 +191,14 @@ def curve_band(curves, statistic: Statistic = iqm, reps: int = 2000, confidence:
     if not np.all(np.isfinite(c)):
         raise ValueError("curves hold a non-finite value (nan or inf)")
     _check_bootstrap(reps, confidence)
-    points = np.moveaxis(c, 2, 0)                                   # (n_points, n_runs, n_tasks)
-    point = np.asarray(statistic(points), dtype=float)
-    boot = resample(c, reps, np.random.default_rng(seed))           # (reps, n_runs, n_tasks, n_points)
-    replicates = np.asarray(statistic(np.moveaxis(boot, 3, 1)), dtype=float)   # (reps, n_points)
-    low, high = _percentiles(point, replicates, confidence)
+    n_runs, n_tasks, n_points = c.shape
+    point = np.asarray(statistic(np.moveaxis(c, 2, 0)), dtype=float)           # (n_points,)
+    idx = np.random.default_rng(seed).integers(0, n_runs, size=(reps, n_runs, n_tasks))
+    tasks = np.arange(n_tasks)[None, None, :]
+    low, high = np.empty(n_points), np.empty(n_points)
+    chunk = max(1, 4_000_000 // (reps * n_runs * n_tasks))   # bounded memory: the same runs for every point
+    for j in range(0, n_points, chunk):
+        boot = c[:, :, j:j + chunk][idx, tasks]                                # (reps, n_runs, n_tasks, chunk)
+        replicates = np.asarray(statistic(np.moveaxis(boot, 3, 1)), dtype=float)   # (reps, chunk)
+        low[j:j + chunk], high[j:j + chunk] = _percentiles(point[j:j + chunk], replicates, confidence)
     return point, low, high

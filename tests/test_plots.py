@@ -10,8 +10,10 @@ import numpy as np
 import pytest
 from matplotlib.collections import PolyCollection
 
-from skillworks.plots import (FRACTIONS, LABELS, auto_window, curves_figure, draw_curves, label, mean_ci,
-                              moving_average, plot_curves)
+from skillworks.plots import (BAND_REPS, FRACTIONS, LABELS, auto_window, curves_figure, draw_curves, label,
+                              mean_ci, moving_average, plot_curves)
+from skillworks.stats import curve_band
+from skillworks.stats import mean as stats_mean
 
 
 def _assert_labelled(fig, legend=True):
@@ -57,9 +59,14 @@ def test_curves_are_smoothed_with_the_window_stated_and_the_raw_mean_faint_behin
     np.testing.assert_allclose(faint[0].get_ydata(), data.mean(axis=0))
     band = [c for c in ax.collections if isinstance(c, PolyCollection)]
     assert len(band) == 1 and 0.2 <= band[0].get_alpha() <= 0.35  # visible
-    mean, half, _ = mean_ci(moving_average(data, 20))
+    _, low, high = curve_band(moving_average(data, 20), stats_mean, reps=BAND_REPS)
     y = _band_y(band[0])
-    assert np.isclose(y.max(), (mean + half).max()) and np.isclose(y.min(), (mean - half).min())
+    assert np.isclose(y.max(), high.max()) and np.isclose(y.min(), low.min())
+    assert band_legend(ax) == "95% CI over seeds (bootstrap)"
+
+
+def band_legend(ax) -> str:
+    return next(t.get_text() for t in ax.get_legend().get_texts() if "CI" in t.get_text())
 
 
 def test_auto_window_and_no_smoothing():
@@ -74,7 +81,7 @@ def test_auto_window_and_no_smoothing():
 @pytest.mark.parametrize("how", ["flag", "key"])
 def test_fractions_are_clipped_to_the_unit_interval(how):
     rng = np.random.default_rng(2)
-    data = np.clip(rng.normal(0.95, 0.1, size=(3, 8)), 0, 1)  # the t band of 3 seeds goes past 1
+    data = np.clip(rng.normal(0.95, 0.1, size=(3, 8)), 0, 1)  # a t band of 3 seeds would leave [0, 1]
     data[:, 0] = [0.0, 0.0, 0.1]
     kwargs = {"fraction": True, "ylabel": "fraction cleared"} if how == "flag" else {"ylabel": "cleared"}
     fig = curves_figure({"a": data}, x=np.arange(0, 40, 5), smooth=None, **kwargs)
