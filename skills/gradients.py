@@ -18,7 +18,9 @@ termination) and returns come from the shared :func:`options.values.discounted_r
   any value estimator with ``value(obs)`` and ``update(transition)`` — the shared
   :mod:`options.values` estimators (e.g. ``MonteCarlo(Linear(features, n), alpha=0.01)``)
   or :class:`TorchCritic`.  Without a baseline ``b = 0``.  A batch cut short by the
-  end of ``learn`` (budget or callback) is updated on as it is.
+  end of ``learn`` (budget or callback) is updated on as it is.  Options
+  (:class:`ReinforceConfig`): normalised advantages, the value a truncated return ends
+  with, a decaying step, an entropy bonus, gradient clipping.
 * :class:`ActorCritic` — one-step: ``δ = r + d·V(s') − V(s)``, actor
   ``θ += α·δ·∇log π(a|s)``, critic updated on the same transition.
 * :class:`PPO` — clipped surrogate ``min(ρA, clip(ρ, 1±ε)A)``, GAE
@@ -54,7 +56,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 import numpy as np
 import torch
@@ -188,29 +190,78 @@ class _PolicyGradient(Learner):
 
 @dataclass
 class ReinforceConfig:
+    """:class:`Reinforce`'s settings; the defaults are plain REINFORCE (one episode per update, fixed step)."""
+
     gamma: float = 0.99
     lr: float = 1e-2
     optimizer: str = "adam"
     episodes_per_update: int = 1
     normalize_advantages: bool = False
+    """Standardise the batch's advantages to mean 0, standard deviation 1."""
+    ent_coef: float = 0.0
+    """Weight ``β`` of the entropy bonus: the loss gets ``−β·Σ_t H(π(·|s_t))`` / number of episodes."""
+    max_grad_norm: float | None = None
+    """Clip the policy gradient's global norm to this (``None``: no clipping)."""
+    lr_decay: float = 1.0
+    """Step-size schedule: after every update ``α ← α·lr_decay`` (1: a fixed step)."""
+    truncation_value: float | Literal["baseline"] | None = None
+    """What a truncated episode's return ends with: ``G_T = 0`` (``None``), the baseline's value
+    ``b(s_T)`` (``"baseline"``) or a number ``v`` (e.g. ``1/(1 − γ)`` where every step pays 1)."""
 
 
 class Reinforce(_PolicyGradient):
-    """REINFORCE, optionally with a value baseline (see the module docstring)."""
+    """REINFORCE, optionally with a value baseline (see the module docstring) and the settings of
+    :class:`ReinforceConfig`, all off by default:
+
+    * ``normalize_advantages`` — the batch's ``G_t − b(s_t)`` standardised to mean 0, std 1;
+    * ``truncation_value`` — what a return cut by a time limit ends with: ``G_T = v`` (a
+      number, e.g. ``1/(1 − γ)`` where every step pays 1 and a good policy runs for ever)
+      or ``G_T = b(s_T)`` (``"baseline"``) instead of 0, as a truncation is not a
+      termination (partial-episode bootstrapping: Pardo, Tavakoli, Levdik & Kormushev
+      2018, "Time Limits in Reinforcement Learning");
+    * ``lr_decay`` — the step after ``k`` updates is ``α·lr_decay^k``;
+    * ``ent_coef`` — the loss gets ``−β·Σ_t H(π(·|s_t))`` / episodes (an entropy bonus);
+    * ``max_grad_norm`` — the gradient's global norm is clipped to it before the step.
+
+    On CartPole-v1 (500-step limit) normalised advantages with ``truncation_value = 1/(1 − γ)``
+    are what keep REINFORCE at the cap, and a step decay cuts the slow seeds
+    (:func:`skillworks.experiments.course.cartpole`): with ``G_T = 0`` the last ~100 steps of
+    a perfect episode get negative normalised advantages and each update pushes the policy
+    away from the actions that balanced the pole; with ``G_T = 1/(1 − γ)`` every return of a
+    perfect episode is equal and its normalised advantages vanish.
+    """
 
     kind = "pg.reinforce"
     estimator_names = ("baseline",)
 
     def __init__(self, env: Any, policy: TorchPolicy, gamma: float = 0.99, lr: float = 1e-2,
                  optimizer: str = "adam", episodes_per_update: int = 1, normalize_advantages: bool = False,
-                 baseline: Any = None, seed: int | None = None):
+                 baseline: Any = None, seed: int | None = None, *, ent_coef: float = 0.0,
+                 max_grad_norm: float | None = None, lr_decay: float = 1.0,
+                 truncation_value: float | Literal["baseline"] | None = None):
         super().__init__(env, policy, gamma, seed)
         if int(episodes_per_update) < 1:
             raise ValueError(f"episodes_per_update must be ≥ 1, got {episodes_per_update}")
+        if not float(ent_coef) >= 0.0:
+            raise ValueError(f"ent_coef must be ≥ 0, got {ent_coef}")
+        if max_grad_norm is not None and not float(max_grad_norm) > 0.0:
+            raise ValueError(f"max_grad_norm must be > 0 or None, got {max_grad_norm}")
+        if not 0.0 < float(lr_decay) <= 1.0:
+            raise ValueError(f"lr_decay must lie in (0, 1], got {lr_decay}")
+        if truncation_value is not None and not (isinstance(truncation_value, str) and truncation_value == "baseline"):
+            if (isinstance(truncation_value, bool) or not isinstance(truncation_value, (int, float))
+                    or not np.isfinite(truncation_value)):
+                raise ValueError(f"truncation_value must be None, 'baseline' or a finite number, "
+                                 f"got {truncation_value!r}")
+            truncation_value = float(truncation_value)
         self.cfg = ReinforceConfig(float(gamma), float(lr), optimizer, int(episodes_per_update),
-                                   bool(normalize_advantages))
+                                   bool(normalize_advantages), float(ent_coef),
+                                   None if max_grad_norm is None else float(max_grad_norm), float(lr_decay),
+                                   truncation_value)
         if baseline is not None and not (hasattr(baseline, "value") and hasattr(baseline, "update")):
             raise ValueError("baseline must offer value(obs) and update(transition) (an options.values estimator)")
+        if truncation_value == "baseline" and baseline is None:
+            raise ValueError("truncation_value='baseline' needs a baseline (its value ends a truncated return)")
         self.baseline = baseline
         self.optimizer = _make_optimizer(policy.parameters(), optimizer, self.cfg.lr)
 
@@ -218,7 +269,7 @@ class Reinforce(_PolicyGradient):
         """``−Σ_episodes Σ_t log π(a_t|s_t)·(G_t − b(s_t))`` / number of episodes (baseline learns here)."""
         obs, actions, adv = [], [], []
         for ep in episodes:
-            g = discounted_returns(ep)
+            g = discounted_returns(ep, bootstrap=self._tail(ep[-1]))
             b = np.zeros(len(ep))
             if self.baseline is not None:
                 b = np.array([self.baseline.value(t.obs) for t in ep])
@@ -230,14 +281,30 @@ class Reinforce(_PolicyGradient):
         a = torch.as_tensor(np.concatenate(adv))
         if self.cfg.normalize_advantages and a.numel() > 1:
             a = (a - a.mean()) / (a.std() + 1e-8)
-        logp = self.policy.distribution(_tensor(np.asarray(obs))).log_prob(_tensor(np.asarray(actions)))
-        return -(logp * a).sum() / len(episodes)
+        dist = self.policy.distribution(_tensor(np.asarray(obs)))
+        logp = dist.log_prob(_tensor(np.asarray(actions)))
+        loss = -(logp * a).sum() / len(episodes)
+        if self.cfg.ent_coef > 0.0:
+            loss = loss - self.cfg.ent_coef * dist.entropy().sum() / len(episodes)
+        return loss
+
+    def _tail(self, last: Transition) -> float:
+        """``G_T``: 0 after termination, else ``cfg.truncation_value`` (``b(s_T)`` for ``"baseline"``)."""
+        v = self.cfg.truncation_value
+        if v is None or last.terminated or not last.truncated:
+            return 0.0
+        return float(self.baseline.value(last.next_obs)) if v == "baseline" else v
 
     def _update(self, episodes: list[list[Transition]]) -> None:
         loss = self.loss(episodes)
         self.optimizer.zero_grad()
         loss.backward()
+        if self.cfg.max_grad_norm is not None:
+            nn.utils.clip_grad_norm_(list(self.policy.parameters()), self.cfg.max_grad_norm)
         self.optimizer.step()
+        if self.cfg.lr_decay < 1.0:
+            for group in self.optimizer.param_groups:
+                group["lr"] *= self.cfg.lr_decay
 
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> Reinforce:
@@ -436,4 +503,4 @@ class PPO(_PolicyGradient):
         return self
 
 
-__all__ = ["Reinforce", "ActorCritic", "PPO", "TorchCritic", "POLICIES"]
+__all__ = ["Reinforce", "ReinforceConfig", "ActorCritic", "PPO", "TorchCritic", "POLICIES"]

@@ -3,7 +3,9 @@
 Run ``skillworks course [--tasks particle mountaincar pendulum cartpole qlearning]``
 (all by default).  Each function returns its numbers so the tests can call the fast ones;
 the run folder gets ``results.json`` (task by task: a resumed run skips the finished
-ones) and ``summary.md``.
+ones), ``summary.md``, and each task's numbers as rows ``{task, metric, step, value}``
+of ``metrics.csv`` and TensorBoard scalars ``task=<task>/metric=<metric>/value``
+(:func:`result_rows`, :class:`skillworks.runs.RunFolder`).
 
 1. particle — ES on the unstructured vs the structured policy, 5 seeds: episodes to a
    return ≥ −57.615 (the structured policy gets there far sooner).
@@ -11,8 +13,10 @@ ones) and ``summary.md``.
    lecture ES (population 100, 10 elites, μ0 = 1): first return > 90.
 3. pendulum — the softmax periodic-feature policy on the lecture pendulum, REINFORCE
    without (step 1e-7) and with a value baseline (step 1e-6, baseline TD(0) step 0.01).
-4. cartpole — REINFORCE with a small MLP reaches the 500-step cap; the hand-written
-   "push toward the lean" policy averages ~42 steps.
+4. cartpole — REINFORCE with a small MLP trained until the last 100 episodes average
+   ≥ 475 steps (Gymnasium's CartPole-v1 threshold) or 1000 episodes; reported: the first
+   500-step episode, the criterion episode and the greedy policy's mean length over 100
+   episodes.  The hand-written "push toward the lean" policy averages ~42 steps.
 5. qlearning — the course project: tabular Q-learning (``options.learners.QLearning``)
    on a discretised pendulum swings it up and holds it.
 """
@@ -23,7 +27,8 @@ import json
 import os
 import sys
 import time
-from dataclasses import dataclass
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Literal
 
@@ -35,7 +40,7 @@ from options.learners import QLearning
 from options.transition import Transition
 from options.values import TD0, Linear
 from skills import optimizers as O
-from skills.gradients import Reinforce
+from skills.gradients import Reinforce, ReinforceConfig
 from skills.policies import (LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy, particle_structured,
                              particle_unstructured)
 from worlds.particle import SOLVED_RETURN, batch_rollout
@@ -109,30 +114,121 @@ def pendulum_reinforce(episodes: int = 1000, seed: int = 0) -> dict[str, float]:
 
 
 # --------------------------------------------------------------------------- 4. cartpole
+CARTPOLE_SOLVED = float(gym.spec("CartPole-v1").reward_threshold)
+"""Gymnasium's CartPole-v1 reward threshold (475): solved when 100 consecutive episodes average this many steps."""
+
+CARTPOLE_REINFORCE = ReinforceConfig(gamma=0.99, lr=1e-2, normalize_advantages=True, lr_decay=0.997,
+                                     truncation_value=100.0)
+"""The course's CartPole REINFORCE (one episode per update, Adam, normalised advantages): a return cut by
+the 500-step time limit ends with ``1/(1 − γ) = 100``, and the step decays ``α_k = 0.01·0.997^k``."""
+
+FIRST_500_REINFORCE = ReinforceConfig(gamma=0.99, lr=1e-2, normalize_advantages=True)
+"""The earlier protocol's REINFORCE: a fixed step 0.01, stopped at the first 500-step episode."""
+
+
 def lean_policy(obs) -> int:
     """Push toward the side the pole leans to."""
     return int(obs[2] > 0)
 
 
-def cartpole(episodes: int = 1000, seed: int = 0) -> dict[str, float]:
-    """The lean policy's mean length vs REINFORCE with a (32,) MLP: episodes until a 500-step episode."""
+def criterion_episode(lengths: Sequence[float], window: int = 100, threshold: float = CARTPOLE_SOLVED) -> int | None:
+    """The first episode count ``n ≥ window`` with ``mean(lengths[n − window : n]) ≥ threshold``, else ``None``.
+
+    Gymnasium's "solved" rule for CartPole-v1 (the mean length of the last 100 episodes
+    reaches the reward threshold 475).  Window sums are compared with ``threshold·window``
+    (exact for integer lengths).
+    """
+    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
+        raise ValueError(f"window must be a positive integer, got {window!r}")
+    x = np.asarray(lengths, dtype=float)
+    if x.ndim != 1:
+        raise ValueError(f"lengths must be a flat sequence, got shape {x.shape}")
+    if len(x) < window:
+        return None
+    c = np.concatenate([[0.0], np.cumsum(x)])
+    hits = np.flatnonzero(c[window:] - c[:-window] >= threshold * window)
+    return int(hits[0]) + int(window) if len(hits) else None
+
+
+def mean_length(act: Callable[[Any], Any], episodes: int = 100, seed: int = 0) -> float:
+    """Mean CartPole-v1 episode length of ``act(obs) → action``; episode ``i`` is reset with seed ``seed + i``."""
     env = gym.make("CartPole-v1")
     lengths = []
-    for i in range(100):
+    for i in range(episodes):
         obs, _ = env.reset(seed=seed + i)
         n, done = 0, False
         while not done:
-            obs, _, term, trunc, _ = env.step(lean_policy(obs))
+            obs, _, term, trunc, _ = env.step(act(obs))
             n += 1
             done = term or trunc
         lengths.append(n)
-    learner = Reinforce(env, MLPPolicy(4, 2, hidden=(32,), seed=seed), gamma=0.99, lr=1e-2,
-                        normalize_advantages=True, seed=seed)
-    learner.learn(env, total_episodes=episodes, callback=lambda stats: stats["steps"] < 500)
-    last = learner.episode_stats[-1]["steps"]
-    reached = learner.num_episodes if last >= 500 else None
-    return {"lean_mean_steps": float(np.mean(lengths)), "reinforce_first_500_at": reached,
-            "reinforce_last_length": last}
+    return float(np.mean(lengths))
+
+
+def greedy_mean_length(learner: Any, episodes: int = 100, seed: int = 0) -> float:
+    """:func:`mean_length` of the learner's deterministic policy ``predict(obs, deterministic=True)``."""
+    return mean_length(lambda obs: learner.predict(obs, deterministic=True)[0], episodes, seed)
+
+
+def cartpole_reinforce(seed: int = 0, episodes: int = 1000, config: ReinforceConfig = CARTPOLE_REINFORCE,
+                       stop: Literal["criterion", "first_500"] = "criterion", window: int = 100,
+                       eval_episodes: int = 100) -> dict[str, Any]:
+    """REINFORCE with a (32,) tanh MLP on CartPole-v1 for at most ``episodes`` episodes.
+
+    ``stop="criterion"`` trains until :func:`criterion_episode` (the last ``window``
+    episodes average ≥ 475 steps); ``"first_500"`` until the first 500-step episode.
+    Afterwards the greedy policy is evaluated over ``eval_episodes`` episodes
+    (:func:`greedy_mean_length`, reset seeds ``seed + 10⁶ + i``).  Returns the first
+    500-step episode, the criterion episode (``None``: not met), the episodes trained,
+    the last-``window`` mean and the greedy mean.
+    """
+    if stop not in ("criterion", "first_500"):
+        raise ValueError(f"stop must be 'criterion' or 'first_500', got {stop!r}")
+    env = gym.make("CartPole-v1")
+    learner = Reinforce(env, MLPPolicy(4, 2, hidden=(32,), seed=seed), **asdict(config), seed=seed)
+    lengths: list[int] = []
+
+    def keep_going(stats: dict[str, Any]) -> bool:
+        lengths.append(stats["steps"])
+        if stop == "first_500":
+            return stats["steps"] < 500
+        return criterion_episode(lengths[-window:], window) is None
+
+    learner.learn(env, total_episodes=episodes, callback=keep_going)
+    first = next((i + 1 for i, n in enumerate(lengths) if n >= 500), None)
+    return {"first_500_at": first, "criterion_at": criterion_episode(lengths, window),
+            "episodes": len(lengths), "last_mean": float(np.mean(lengths[-window:])),
+            "greedy_mean": greedy_mean_length(learner, eval_episodes, seed + 10 ** 6)}
+
+
+def cartpole(episodes: int = 1000, seed: int = 0) -> dict[str, Any]:
+    """The lean policy's mean length (100 episodes) vs REINFORCE (:func:`cartpole_reinforce`, trained to the criterion).
+
+    What makes REINFORCE meet the criterion and stay (:data:`CARTPOLE_REINFORCE`): the
+    episode at which the last 100 average ≥ 475 over seeds 0–9 (budget 1000 episodes; the
+    settings were chosen on these seeds, :mod:`benchmarks._course_cartpole` measures others):
+
+    ============================================  ======  ==================  ==========
+    setting (all: Adam, α = 0.01, normalised)     median  range               over 400
+    ============================================  ======  ==================  ==========
+    fixed step, ``G_T = 0`` (the earlier run)     413     284 – never (1)     5 of 10
+    step decay 0.997 per update                   352     193 – 467           4 of 10
+    truncated returns end with ``1/(1 − γ)``      227     166 – 531           4 of 10
+    both (:data:`CARTPOLE_REINFORCE`)             267     178 – 758           1 of 10
+    ============================================  ======  ==================  ==========
+
+    The time limit is what unsettles plain REINFORCE: with ``G_T = 0`` at the 500-step
+    cut, the last ~100 steps of a perfect episode have returns ``(1 − γ^{500−t})/(1 − γ)``
+    far below the rest, their normalised advantages are negative, and each update pushes
+    the policy away from the actions that balanced the pole, so the policy that first
+    reaches 500 steps (episode ≈ 95) falls back.  Ending the cut return with the value of
+    balancing for ever, ``1/(1 − γ)``, makes every return of a perfect episode 100 and
+    its normalised advantages ≈ 0 (partial-episode bootstrapping: Pardo, Tavakoli, Levdik
+    & Kormushev 2018, "Time Limits in Reinforcement Learning"); the step decay damps the
+    remaining noise of the single-episode updates and so cuts the slow seeds.
+    """
+    res = cartpole_reinforce(seed, episodes)
+    return {"lean_mean_steps": mean_length(lean_policy, 100, seed)} | {f"reinforce_{k}": v for k, v in res.items()}
 
 
 # --------------------------------------------------------------------------- 5. Q-learning swing-up
@@ -208,6 +304,20 @@ def _lines(name: str, seconds: float, result: dict[str, Any]) -> list[str]:
     return lines
 
 
+def result_rows(task: str, result: dict[str, Any]) -> list[dict[str, Any]]:
+    """A task's results as metric rows ``{task, metric, step, value}``: one per number, ``step`` 0.
+
+    A list (the particle task's per-seed episodes) gives one row per element at steps
+    0, 1, …; booleans become 0/1; ``None`` (a target not reached) gives no row.
+    """
+    rows = []
+    for metric, value in result.items():
+        for step, v in enumerate(value if isinstance(value, (list, tuple)) else [value]):
+            if v is not None:
+                rows.append({"task": task, "metric": metric, "step": step, "value": float(v)})
+    return rows
+
+
 def run(config: CourseConfig | None = None, run_dir: str | os.PathLike | None = None,
         progress: bool = True, *, tensorboard: bool = True) -> dict[str, Any]:
     """Run ``config.tasks`` in turn into ``run_dir`` (tasks already in ``results.json`` are kept)."""
@@ -217,17 +327,20 @@ def run(config: CourseConfig | None = None, run_dir: str | os.PathLike | None = 
     t0 = time.perf_counter()
     path = run_dir / "results.json"
     results = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
+    logged = folder.done_keys("task")
     for name in config.tasks:
-        if name in results:
-            continue
-        t = time.perf_counter()
-        results[name] = {"seconds": 0.0, "result": _task(name, config)}
-        results[name]["seconds"] = time.perf_counter() - t
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(results, indent=2, default=float) + "\n", encoding="utf-8")
-        os.replace(tmp, path)
-        if progress:
-            print("\n".join(_lines(name, results[name]["seconds"], results[name]["result"])), flush=True)
+        if name not in results:
+            t = time.perf_counter()
+            results[name] = {"seconds": 0.0, "result": _task(name, config)}
+            results[name]["seconds"] = time.perf_counter() - t
+            tmp = path.with_name(path.name + ".tmp")
+            tmp.write_text(json.dumps(results, indent=2, default=float) + "\n", encoding="utf-8")
+            os.replace(tmp, path)
+            if progress:
+                print("\n".join(_lines(name, results[name]["seconds"], results[name]["result"])), flush=True)
+        if (name,) not in logged:
+            folder.log_many(result_rows(name, results[name]["result"]) + [
+                {"task": name, "metric": "seconds", "step": 0, "value": float(results[name]["seconds"])}])
     lines = ["# Course reproductions", "", "```"]
     for name in config.tasks:
         lines += _lines(name, results[name]["seconds"], results[name]["result"])
