@@ -80,3 +80,52 @@ def test_rgb_array_frame():
     env.reset(seed=0)
     frame = env.render()
     assert frame.shape == (256, 256, 3) and frame.dtype == np.uint8 and (frame != 255).any()
+
+
+def test_continuous_torques_match_the_discrete_actions_exactly():
+    """Torques −5, 0, 5 as Box actions give bit-identical trajectories to the discrete actions 0, 1, 2."""
+    discrete, continuous = PendulumEnv(reset_mode="uniform"), PendulumEnv(reset_mode="uniform", continuous=True)
+    assert continuous.action_space == gym.spaces.Box(-5.0, 5.0, (1,), np.float32)
+    assert discrete.reset(seed=3)[0].tolist() == continuous.reset(seed=3)[0].tolist()
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        i = int(rng.integers(3))
+        torque = np.array([(-5.0, 0.0, 5.0)[i]], dtype=np.float32)
+        assert continuous.action_space.contains(torque)
+        a, b = discrete.step(i), continuous.step(torque)
+        assert a[0].tolist() == b[0].tolist() and a[1:] == b[1:]
+
+
+def test_continuous_torque_in_between_by_hand():
+    env = PendulumEnv(continuous=True)
+    env.reset()
+    obs, r, *_, info = env.step(np.float64(-2.5))               # a scalar is accepted too
+    assert r == pytest.approx(-(math.pi ** 2 + 0.00001 * 6.25)) and info["torque"] == -2.5
+    th, om = 0.0, 0.0
+    for _ in range(5):
+        om += 0.01 * (-9.81 * math.sin(th) - 2.5)
+        th += 0.01 * om
+    assert obs == pytest.approx([th % (2 * math.pi), om], abs=1e-15)
+
+
+@pytest.mark.parametrize("action", [np.array([5.0001]), -5.5, np.nan, np.inf, np.array([1.0, 2.0]),
+                                    np.array([True]), "1", 1j, None])
+def test_bad_continuous_torque_raises(action):
+    env = PendulumEnv(continuous=True)
+    env.reset()
+    with pytest.raises(ValueError, match=r"torque must be one real number in \[-5.0, 5.0\]"):
+        env.step(action)
+
+
+@pytest.mark.parametrize("value", [1, "yes", None, 1.0])
+def test_continuous_must_be_a_bool(value):
+    with pytest.raises(ValueError, match="continuous must be a bool"):
+        PendulumEnv(continuous=value)
+
+
+def test_check_env_continuous():
+    """Only gymnasium's advice to normalise a Box action space to [−1, 1] is tolerated (the torque is in N·m)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        warnings.filterwarnings("ignore", message=".*symmetric and normalized space")
+        check_env(gym.make("worlds/Pendulum-v0", continuous=True).unwrapped)

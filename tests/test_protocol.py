@@ -25,10 +25,13 @@ from options.learners import SARSA, LinearQLearning, QLearning
 from options.models import primitive_options
 from options.protocol import STATS_KEYS, Budget, registered
 from options.values import MonteCarlo, Tabular
+from skills.ddpg import DDPG
 from skills.gradients import PPO, ActorCritic, Reinforce
+from skills.natural import EpisodicNAC, NaturalPolicyGradient
 from skills.policies import MLPPolicy
 from worlds.grid import GridWorld
 from worlds.layouts import FOUR_ROOMS, START
+from worlds.pendulum import PendulumEnv
 
 N = FOUR_ROOMS.n_cells
 
@@ -83,6 +86,15 @@ CASES: dict[str, Case] = {
                                        lambda: {"env": cartpole()}, mask_size=2),
     "skills.gradients.ActorCritic": Case(lambda env: ActorCritic(env, MLPPolicy(4, 2, hidden=(16,)), seed=1),
                                          cartpole, lambda: {"env": cartpole()}, mask_size=2),
+    "skills.natural.NaturalPolicyGradient": Case(
+        lambda env: NaturalPolicyGradient(env, MLPPolicy(4, 2, hidden=(16,)), episodes_per_update=2, seed=1),
+        cartpole, lambda: {"env": cartpole()}, mask_size=2),
+    "skills.natural.EpisodicNAC": Case(
+        lambda env: EpisodicNAC(env, MLPPolicy(4, 2, hidden=(16,)), episodes_per_update=2, seed=1), cartpole,
+        lambda: {"env": cartpole()}, mask_size=2),
+    "skills.ddpg.DDPG": Case(lambda env: DDPG(env, hidden=(16,), learning_starts=20, batch_size=16, buffer_size=500,
+                                              seed=1), lambda: PendulumEnv(continuous=True, max_steps=30),
+                             mask_size=0),
     "skills.gradients.PPO": Case(lambda env: PPO(env, MLPPolicy(4, 2, hidden=(16,)), n_steps=64, batch_size=32,
                                                  n_epochs=2, seed=1), cartpole, lambda: {"env": cartpole()},
                                  mask_size=2),
@@ -90,8 +102,10 @@ CASES: dict[str, Case] = {
 
 
 def test_every_learner_is_registered_and_has_a_conformance_case():
-    """Adding a learner without a case here fails: the registry is every concrete Learner subclass."""
-    assert set(registered()) == set(CASES)
+    """Adding a learner without a case here fails: the registry is every concrete Learner subclass
+    (of the project's packages: a user's learner defined elsewhere, e.g. in a docs example, registers too)."""
+    ours = {name for name in registered() if name.split(".")[0] in ("options", "skills", "skillworks")}
+    assert ours == set(CASES)
 
 
 @pytest.fixture(params=sorted(CASES))
@@ -128,6 +142,14 @@ def test_predict_returns_action_and_state_in_the_action_space_respecting_a_mask(
     name, c = case
     env = c.env()
     learner = c.make(env).learn(env, total_episodes=2)
+    if c.mask_size == 0:                          # continuous (Box) actions: in the box, and any mask is refused
+        for obs in observations(env, 3):
+            for deterministic in (True, False):
+                action, state = learner.predict(obs, deterministic=deterministic)
+                assert state is None and env.action_space.contains(action)
+            with pytest.raises(ValueError, match="mask"):
+                learner.predict(obs, np.ones(1, bool))
+        return
     for obs in observations(env, 3):
         for deterministic in (True, False):
             out = learner.predict(obs, deterministic=deterministic)

@@ -20,6 +20,11 @@ position ``θ = π``.  The torque (5) is about half of the largest gravity torqu
 ``Discrete(3)``: index ``i`` applies the torque ``controls[i]`` with
 ``controls = (−5, 0, 5)``.
 
+With ``continuous=True``: ``Box(−5, 5, (1,), float32)``, and the action is the torque
+``u`` itself (any real number in [−5, 5], as a one-element array or a scalar).  A torque
+outside [−5, 5], non-finite or non-real raises ``ValueError``; nothing is clipped.  The
+torques ±5 and 0 give exactly the dynamics of the discrete actions 2, 0 and 1.
+
 ## Dynamics
 
 Standard rigid pendulum, ``m = 1``, ``l = 1``, ``g = 9.81``, optional viscous damping
@@ -50,15 +55,18 @@ Never terminates; truncated after ``max_steps`` (default 100) steps.
 ## Arguments
 
 ``gymnasium.make("worlds/Pendulum-v0", max_steps=100, reset_mode="rest", damping=0.0,
-render_mode=None)`` (``max_steps`` an integer ≥ 1, ``damping`` a finite real ≥ 0; anything
-else raises ``ValueError`` naming the parameter); ``render_mode="rgb_array"`` draws a 256×256 frame,
-``"human"`` shows the frames in a pygame window (the ``human`` extra).
+continuous=False, render_mode=None)`` (``max_steps`` an integer ≥ 1, ``damping`` a finite
+real ≥ 0, ``continuous`` a bool; anything else raises ``ValueError`` naming the parameter);
+``render_mode="rgb_array"`` draws a 256×256 frame, ``"human"`` shows the frames in a pygame
+window (the ``human`` extra).
 
 ## Version history
 
 * v0: initial version (the policy-gradient lecture's pendulum).
 * v0 (hardened): non-integer ``max_steps`` and non-real ``damping`` (strings, complex,
   bools) raise ``ValueError``; dynamics unchanged.
+* v0 (continuous option): ``continuous=True`` makes the action the torque in
+  ``Box(−5, 5, (1,))``; the default discrete world is unchanged.
 """
 
 from __future__ import annotations
@@ -78,6 +86,7 @@ MASS = 1.0
 DT = 0.05
 SUBSTEPS = 5
 MAX_SPEED = 8.0
+MAX_TORQUE = 5.0
 TWO_PI = 2.0 * math.pi
 
 
@@ -93,7 +102,7 @@ class PendulumEnv(FrameRendering, gym.Env):
     window_title = "Skillworks pendulum"
 
     def __init__(self, max_steps: int = 100, reset_mode: str = "rest", damping: float = 0.0,
-                 render_mode: str | None = None):
+                 continuous: bool = False, render_mode: str | None = None):
         if reset_mode not in ("rest", "uniform"):
             raise ValueError(f"reset_mode must be 'rest' or 'uniform', got {reset_mode!r}")
         if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
@@ -101,14 +110,17 @@ class PendulumEnv(FrameRendering, gym.Env):
         if isinstance(damping, (bool, np.bool_)) or not isinstance(damping, (int, float, np.integer, np.floating)) \
                 or not (damping >= 0 and math.isfinite(damping)):
             raise ValueError(f"damping must be a finite real number ≥ 0, got {damping!r}")
+        if not isinstance(continuous, (bool, np.bool_)):
+            raise ValueError(f"continuous must be a bool, got {continuous!r}")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.max_steps, self.reset_mode, self.damping = int(max_steps), reset_mode, float(damping)
         self.render_mode = render_mode
-        self.controls = CONTROLS
+        self.controls, self.continuous = CONTROLS, bool(continuous)
         self.observation_space = spaces.Box(np.array([0.0, -MAX_SPEED]), np.array([TWO_PI, MAX_SPEED]),
                                             dtype=np.float64)
-        self.action_space = spaces.Discrete(len(CONTROLS))
+        self.action_space = (spaces.Box(-MAX_TORQUE, MAX_TORQUE, (1,), dtype=np.float32) if self.continuous
+                             else spaces.Discrete(len(CONTROLS)))
         self.theta, self.omega, self.t = 0.0, 0.0, 0
 
     def _obs(self) -> np.ndarray:
@@ -126,13 +138,21 @@ class PendulumEnv(FrameRendering, gym.Env):
             self.render()
         return self._obs(), {}
 
-    def step(self, action):
+    def _torque(self, action) -> float:
+        """The torque of ``action``: ``controls[action]`` (discrete) or the action itself (continuous)."""
         a = np.asarray(action).reshape(-1)
+        if self.continuous:
+            if a.size != 1 or a.dtype.kind not in "iuf" or not -MAX_TORQUE <= a[0] <= MAX_TORQUE:
+                raise ValueError(f"pendulum torque must be one real number in [{-MAX_TORQUE}, {MAX_TORQUE}], "
+                                 f"got {action!r}")
+            return float(a[0])
         if a.size != 1 or a.dtype.kind not in "iuf" or not np.isfinite(a[0]) or a[0] != int(a[0]) \
                 or not 0 <= int(a[0]) < len(CONTROLS):
             raise ValueError(f"pendulum action must be a control index 0..{len(CONTROLS) - 1}, got {action!r}")
-        i = int(a[0])
-        u = CONTROLS[i]
+        return CONTROLS[int(a[0])]
+
+    def step(self, action):
+        u = self._torque(action)
         reward = -cost(self.theta, self.omega, u)
         h = DT / SUBSTEPS
         theta, omega = self.theta, self.omega
