@@ -229,3 +229,27 @@ def test_bad_settings_name_the_parameter():
     for bad in ("mean", True, float("inf")):
         with pytest.raises(ValueError, match="truncation_value must be None, 'baseline' or a finite number"):
             Reinforce(Bandit(), MLPPolicy(1, 3), truncation_value=bad)
+
+
+def test_the_natural_task_flattens_to_metric_rows_with_unreached_levels_left_out(monkeypatch):
+    from skillworks.experiments import course
+
+    fake = {"threshold": -740.0, "window": 20, "budget": 1000, "seeds": [1, 2], "ratio": 30.0,
+            "episodic NAC": {"episodes": [22.0, 20.0], "median": 21.0},
+            "REINFORCE with baseline": {"episodes": [700.0, 640.0], "median": 670.0},
+            "REINFORCE without baseline": {"episodes": [float("inf"), float("inf")], "median": float("inf")}}
+    monkeypatch.setattr(course, "pendulum_nac_vs_reinforce", lambda seeds: fake)
+    flat = course.natural_pendulum(seed=0, seeds=2)
+    assert flat["REINFORCE without baseline episodes"] == [None, None]
+    rows = course.result_rows("natural", flat)
+    assert {(r["metric"], r["step"], r["value"]) for r in rows} == {
+        ("threshold", 0, -740.0), ("ratio", 0, 30.0), ("episodic NAC episodes", 0, 22.0),
+        ("episodic NAC episodes", 1, 20.0), ("REINFORCE with baseline episodes", 0, 700.0),
+        ("REINFORCE with baseline episodes", 1, 640.0)}
+
+
+def test_the_course_knows_the_natural_and_seds_tasks():
+    from skillworks.experiments.course import TASKS, CourseConfig
+
+    assert {"natural", "seds"} <= set(TASKS)
+    assert CourseConfig(tasks=("seds",)).tasks == ("seds",)

@@ -1,6 +1,6 @@
 """Course reproductions: direct policy search and policy gradients on the lecture's tasks.
 
-Run ``skillworks course [--tasks particle mountaincar pendulum cartpole qlearning]``
+Run ``skillworks course [--tasks particle mountaincar pendulum cartpole qlearning natural seds]``
 (all by default).  Each function returns its numbers so the tests can call the fast ones;
 the run folder gets ``results.json`` (task by task: a resumed run skips the finished
 ones), ``summary.md``, and each task's numbers as rows ``{task, metric, step, value}``
@@ -19,6 +19,11 @@ of ``metrics.csv`` and TensorBoard scalars ``task=<task>/metric=<metric>/value``
    episodes.  The hand-written "push toward the lean" policy averages ~42 steps.
 5. qlearning — the course project: tabular Q-learning (``options.learners.QLearning``)
    on a discretised pendulum swings it up and holds it.
+6. natural — the episodic natural actor-critic against REINFORCE with and without a
+   baseline on the lecture pendulum: episodes until the last 20 returns average ≥ −740
+   (:mod:`skillworks.experiments.pendulum_natural`).
+7. seds — SEDS and DMP hallway skills in the continuous four rooms from held-out, far and
+   door starts (:mod:`skillworks.experiments.seds_hallway`).
 """
 
 from __future__ import annotations
@@ -47,6 +52,10 @@ from worlds.particle import SOLVED_RETURN, batch_rollout
 
 from ..commands import Command, check_seed, doc_summary, experiment_main
 from ..runs import RunFolder, default_run_dir
+from .pendulum_natural import METHODS as NATURAL_METHODS
+from .pendulum_natural import pendulum_nac_vs_reinforce
+from .seds_hallway import SedsHallwayConfig
+from .seds_hallway import run as run_seds
 
 SEEDS = (1, 2, 3, 4, 5)
 
@@ -265,19 +274,40 @@ def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20) -> di
 
 
 # --------------------------------------------------------------------------- the run
-TASKS = ("particle", "mountaincar", "pendulum", "cartpole", "qlearning")
+# --------------------------------------------------------------------------- 6–7. natural gradients, SEDS
+def _finite_or_none(values: Sequence[float]) -> list[float | None]:
+    return [float(v) if np.isfinite(v) else None for v in values]
+
+
+def natural_pendulum(seed: int = 0, seeds: int = 5) -> dict[str, Any]:
+    """Episodes to the level of :mod:`.pendulum_natural` per seed (``None``: not within the budget), by method."""
+    out = pendulum_nac_vs_reinforce(seeds=tuple(range(seed + 1, seed + 1 + seeds)))
+    flat: dict[str, Any] = {"threshold": out["threshold"], "ratio": out.get("ratio")}
+    for method in NATURAL_METHODS:
+        flat[f"{method} episodes"] = _finite_or_none(out[method]["episodes"])
+    return flat
+
+
+def seds_hallway(seed: int = 0, seeds: int = 5) -> dict[str, Any]:
+    """The SEDS and DMP hallway skills' success fractions from held-out, far and door starts (:mod:`.seds_hallway`)."""
+    out = run_seds(SedsHallwayConfig(seeds=seeds, seed=seed))
+    return {k: v for k, v in out.items() if k.endswith(("_success", "_starts")) or k == "seds_fit_error_mean"}
+
+
+TASKS = ("particle", "mountaincar", "pendulum", "cartpole", "qlearning", "natural", "seds")
 
 
 @dataclass
 class CourseConfig:
     """Which course reproductions to run, and their seeds."""
 
-    tasks: tuple[Literal["particle", "mountaincar", "pendulum", "cartpole", "qlearning"], ...] = TASKS
+    tasks: tuple[Literal["particle", "mountaincar", "pendulum", "cartpole", "qlearning", "natural", "seds"],
+                 ...] = TASKS
     """Reproductions to run, in this order."""
     seed: int = 0
-    """Seed of every task (the particle task runs seeds seed+1 … seed+seeds)."""
+    """Seed of every task (the particle and natural tasks run seeds seed+1 … seed+seeds)."""
     seeds: int = 5
-    """Seeds of the particle task."""
+    """Seeds of the particle, natural and seds tasks."""
 
     def __post_init__(self):
         self.tasks = tuple(self.tasks)
@@ -292,6 +322,8 @@ class CourseConfig:
 def _task(name: str, config: CourseConfig) -> dict[str, Any]:
     if name == "particle":
         return particle(seeds=tuple(range(config.seed + 1, config.seed + 1 + config.seeds)))
+    if name in ("natural", "seds"):
+        return {"natural": natural_pendulum, "seds": seds_hallway}[name](seed=config.seed, seeds=config.seeds)
     return {"mountaincar": mountaincar, "pendulum": pendulum_reinforce, "cartpole": cartpole,
             "qlearning": qlearning_swingup}[name](seed=config.seed)
 
