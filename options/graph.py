@@ -40,6 +40,9 @@ returned as the list of edge names to run (``graph.edges[u, v, name]["option"]``
    (:func:`options.models.smdp_value_iteration` over one-step action models)
    with discount ``subgoal_gamma``.
    Ties between actions go to the lowest action index.
+
+:mod:`options.discovery` puts this method beside eigenoptions, covering options and
+successor-representation options, all from a known graph or from sampled transitions.
 """
 
 from __future__ import annotations
