@@ -29,6 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from skills import optimizers as O  # noqa: E402
+from skills.bayesopt import BayesOpt  # noqa: E402
 from skills.policies import particle_structured, particle_unstructured  # noqa: E402
 from worlds.particle import SOLVED_RETURN, batch_rollout  # noqa: E402
 
@@ -100,7 +101,7 @@ def main() -> None:
         rows = dict(optimisers(x0, scale))
         if with_bo:
             lo, hi = x0 - 3 * scale, x0 + 3 * scale
-            rows["BayesOpt (botorch, 100 episodes)"] = lambda s: O.BayesOpt((lo, hi), x0=x0, seed=s)
+            rows["BayesOpt (botorch, 100 episodes)"] = lambda s: BayesOpt((lo, hi), x0=x0, seed=s)
         for name, make in rows.items():
             t = time.perf_counter()
             budget = 100 if name.startswith("BayesOpt") else BUDGET

@@ -28,8 +28,8 @@ Optimisers (``sigma`` may be a vector: pass a skill's ``param_scale()`` times a 
   evaluates only the population members its quadratic model needs.
 * :class:`FiniteDifference` — regression gradient ``g = (ΘΘᵀ + λI)⁻¹ΘΔJ`` from the
   perturbations ``Θ = [δθ_1 … δθ_n]`` and ``ΔJ_i = J(θ + δθ_i) − J(θ)``; ``θ ← θ − η·g``.
-* :class:`BayesOpt` — Bayesian optimisation with botorch (GP + log expected
-  improvement) for micro-data policy search: a Sobol design, then one point per ask.
+
+Bayesian optimisation with the same interface is :class:`skills.bayesopt.BayesOpt`.
 """
 
 from __future__ import annotations
@@ -317,72 +317,6 @@ class FiniteDifference(Optimizer):
         self.x = self.x - self.step_size * step
 
 
-class BayesOpt(Optimizer):
-    """Bayesian optimisation (botorch): GP on inputs scaled to the box, log expected improvement.
-
-    ``bounds = (low, high)``; the first ask returns an ``n_init``-point scrambled Sobol
-    design (``x0`` is its first point when ``include_x0``), then one point per ask maximising
-    ``LogExpectedImprovement`` of a ``SingleTaskGP`` fitted to the standardised values.
-    """
-
-    def __init__(self, bounds, x0=None, n_init: int | None = None, include_x0: bool = True,
-                 num_restarts: int = 4, raw_samples: int = 256, seed: int | None = None):
-        low, high = (np.asarray(b, dtype=float).ravel() for b in bounds)
-        if low.shape != high.shape or not np.all(high > low):
-            raise ValueError(f"bounds must be (low, high) of one shape with high > low, got {bounds!r}")
-        super().__init__(x0 if x0 is not None else (low + high) / 2, seed)
-        self.low, self.high = low, high
-        if self.x0.shape != low.shape:
-            raise ValueError(f"x0 has {self.x0.size} entries, bounds {low.size}")
-        self.n_init = int(n_init) if n_init is not None else 2 * self.dim + 1
-        self.include_x0 = include_x0
-        self.num_restarts, self.raw_samples = int(num_restarts), int(raw_samples)
-        self.seed = 0 if seed is None else int(seed)
-        self.X = np.zeros((0, self.dim))
-        self.f = np.zeros(0)
-
-    @property
-    def mean(self):
-        return self.best_x.copy()
-
-    def _design(self) -> np.ndarray:
-        from torch.quasirandom import SobolEngine
-
-        u = SobolEngine(self.dim, scramble=True, seed=self.seed).draw(self.n_init).double().numpy()
-        X = self.low + (self.high - self.low) * u
-        if self.include_x0:
-            X[0] = np.clip(self.x0, self.low, self.high)
-        return X
-
-    def ask(self):
-        if self.X.shape[0] == 0:
-            return self._design()
-        import torch
-        from botorch.acquisition import LogExpectedImprovement
-        from botorch.fit import fit_gpytorch_mll
-        from botorch.models import SingleTaskGP
-        from botorch.optim import optimize_acqf
-        from gpytorch.mlls import ExactMarginalLogLikelihood
-
-        torch.manual_seed(self.seed + self.X.shape[0])
-        U = torch.as_tensor((self.X - self.low) / (self.high - self.low), dtype=torch.float64)
-        finite = np.isfinite(self.f)
-        worst = self.f[finite].max() if finite.any() else 0.0
-        y = -np.where(finite, self.f, worst)
-        y = (y - y.mean()) / (y.std() + 1e-12)
-        Y = torch.as_tensor(y[:, None], dtype=torch.float64)
-        model = SingleTaskGP(U, Y)
-        fit_gpytorch_mll(ExactMarginalLogLikelihood(model.likelihood, model))
-        acq = LogExpectedImprovement(model, best_f=Y.max())
-        box = torch.stack([torch.zeros(self.dim), torch.ones(self.dim)]).double()
-        cand, _ = optimize_acqf(acq, bounds=box, q=1, num_restarts=self.num_restarts, raw_samples=self.raw_samples)
-        return self.low + (self.high - self.low) * cand.detach().numpy()
-
-    def _update(self, X, f):
-        self.X = np.vstack([self.X, X])
-        self.f = np.concatenate([self.f, f])
-
-
 @dataclass
 class History:
     """Every evaluation in order (``values``, in the caller's sign) and the search point per iteration."""
@@ -506,5 +440,5 @@ def maximize(f: Callable[[np.ndarray], float] | None, opt: Optimizer, max_evals:
                     workers, progress, callback, _sign=-1.0)
 
 
-__all__ = ["Optimizer", "LectureES", "CEM", "OnePlusOneES", "CMAES", "FiniteDifference", "BayesOpt",
+__all__ = ["Optimizer", "LectureES", "CEM", "OnePlusOneES", "CMAES", "FiniteDifference",
            "History", "Result", "minimize", "maximize"]

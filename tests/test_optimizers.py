@@ -109,13 +109,6 @@ def test_maximize_reports_values_in_the_callers_sign():
     assert r.history.evals_to_reach(r.value, maximize=True) <= r.n_evals
 
 
-@pytest.mark.slow
-def test_bayesopt_finds_a_smooth_optimum_in_a_handful_of_trials():
-    opt = O.BayesOpt((np.full(2, -2.0), np.full(2, 2.0)), x0=np.zeros(2), seed=0)
-    r = O.minimize(sphere, opt, max_evals=20, progress=False)
-    assert r.value < 0.05
-
-
 SCRIPT = """
 import numpy as np
 from skills import optimizers as O
