@@ -14,6 +14,7 @@ _WORLDS = {
     "worlds/GridFourRooms-v0": ("worlds.grid:GridWorld", None),
     "worlds/FourRooms-v0": ("worlds.four_rooms:FourRoomsEnv", None),
     "worlds/Kitchen-v0": ("worlds.kitchen:KitchenEnv", None),
+    "worlds/KitchenOrder-v0": ("worlds.kitchen_tasks:KitchenOrderEnv", None),
     "worlds/Particle-v0": ("worlds.particle:ParticleEnv", None),
     "worlds/Pendulum-v0": ("worlds.pendulum:PendulumEnv", None),
 }
