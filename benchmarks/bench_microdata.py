@@ -23,6 +23,15 @@ Peers in the same run, on the real world: lq-CMA-ES (:class:`skills.optimizers.C
 (``cma.CMAEvolutionStrategy``, σ0 = 1) on the stable-linear policy; medians over seeds 1–10,
 budget 2000 episodes; ratio = ours / lq-CMA-ES.
 
+Then, from their own files (each also runs alone):
+
+* ``particle_bo_episodes`` (``_microdata_bo.py``): Bayesian optimisation of the stable-linear
+  policy, beside lq-CMA-ES;
+* ``pendulum_swingup_model_based_episodes`` and ``gps_policy_success``
+  (``_microdata_pendulum.py``): the lecture pendulum swung up by iLQR-MPC on a GP model learned
+  episode by episode, beside tabular Q-learning, and the policy distilled by guided policy search
+  from 100 held-out starts, beside iLQR-MPC on the true model.
+
 ``python benchmarks/bench_microdata.py``
 """
 
@@ -36,6 +45,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+import _microdata_bo  # noqa: E402
+import _microdata_pendulum  # noqa: E402
 from benchmarks._report import emit  # noqa: E402
 from benchmarks.bench_es import episodes as es_episodes  # noqa: E402
 from benchmarks.bench_es import pycma_direct, task  # noqa: E402
@@ -134,6 +145,8 @@ def main() -> None:
         emit(figure, finite(ours), "episodes", "lq-CMA-ES (skills.optimizers.CMAES, surrogate)", finite(peer),
              ours / peer if np.isfinite(ours) and np.isfinite(peer) else None,
              pycma_episodes=finite(pycma), seeds=len(SEEDS))
+    _microdata_bo.figures()
+    _microdata_pendulum.figures()
 
 
 if __name__ == "__main__":
