@@ -30,7 +30,10 @@ Then, from their own files (each also runs alone):
 * ``pendulum_swingup_model_based_episodes`` and ``gps_policy_success``
   (``_microdata_pendulum.py``): the lecture pendulum swung up by iLQR-MPC on a GP model learned
   episode by episode, beside tabular Q-learning, and the policy distilled by guided policy search
-  from 100 held-out starts, beside iLQR-MPC on the true model.
+  from 100 held-out starts, beside iLQR-MPC on the true model;
+* ``mountaincar_model_based_episodes`` (``_microdata_mountaincar.py``): continuous mountain car,
+  a model linear in (v, u, cos 3x) fitted from the episodes so far and iLQR-MPC, episodes until a
+  return > 90, beside the lecture ES.
 
 ``python benchmarks/bench_microdata.py``
 """
@@ -46,6 +49,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import _microdata_bo  # noqa: E402
+import _microdata_mountaincar  # noqa: E402
 import _microdata_pendulum  # noqa: E402
 from benchmarks._report import emit  # noqa: E402
 from benchmarks.bench_es import episodes as es_episodes  # noqa: E402
@@ -147,6 +151,7 @@ def main() -> None:
              pycma_episodes=finite(pycma), seeds=len(SEEDS))
     _microdata_bo.figures()
     _microdata_pendulum.figures()
+    _microdata_mountaincar.figures()
 
 
 if __name__ == "__main__":

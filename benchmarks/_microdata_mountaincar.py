@@ -1,0 +1,55 @@
+"""Model-based continuous mountain car: one figure.
+
+* ``mountaincar_model_based_episodes`` — real episodes of Gymnasium's ``MountainCarContinuous-v0``
+  (the random first one included) until an episode's return is > 90, by the feature-linear model
+  + deadline iLQR-MPC loop of
+  :func:`skillworks.experiments.microdata_mountaincar.mountaincar_model_based`; median over
+  seeds 1–10 (goal ≤ 10).  Peer: the lecture ES on a linear policy
+  (:func:`skillworks.experiments.course.mountaincar`, population 100, 10 elites), its first
+  episode with a return > 90 (``solved_at``), median over the same seeds.
+
+``python benchmarks/_microdata_mountaincar.py``
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks._report import emit  # noqa: E402
+from skillworks.experiments.course import mountaincar  # noqa: E402
+from skillworks.experiments.microdata_mountaincar import mountaincar_model_based  # noqa: E402
+
+SEEDS = tuple(range(1, 11))
+
+
+def _median(values: list[int | None]) -> float | None:
+    """The median with an unsolved seed (``None``) counted as infinitely many episodes."""
+    m = float(np.median([np.inf if v is None else v for v in values]))
+    return m if np.isfinite(m) else None
+
+
+def figures() -> None:
+    """Run both methods on every seed and emit the figure."""
+    t = time.process_time()
+    runs = [mountaincar_model_based(s) for s in SEEDS]
+    ours = [r["episodes"] for r in runs]
+    t_mb = time.process_time() - t
+    t = time.process_time()
+    peers = [mountaincar(seed=s)["solved_at"] for s in SEEDS]
+    value, peer = _median(ours), _median(peers)
+    emit("mountaincar_model_based_episodes", value, "episodes",
+         "lecture ES on a linear policy (course.mountaincar)", peer,
+         value / peer if value is not None and peer is not None else None,
+         per_seed=ours, peer_per_seed=peers, seeds=len(SEEDS),
+         solved_returns=[round(r["returns"][-1], 2) for r in runs],
+         cpu_s=round(t_mb, 1), peer_cpu_s=round(time.process_time() - t, 1))
+
+
+if __name__ == "__main__":
+    figures()
