@@ -33,7 +33,10 @@ Then, from their own files (each also runs alone):
   from 100 held-out starts, beside iLQR-MPC on the true model;
 * ``mountaincar_model_based_episodes`` (``_microdata_mountaincar.py``): continuous mountain car,
   a model linear in (v, u, cos 3x) fitted from the episodes so far and iLQR-MPC, episodes until a
-  return > 90, beside the lecture ES.
+  return > 90, beside the lecture ES;
+* ``model_based_hallway_skill_episodes`` (``_microdata_hallway.py``): a continuous four-room hallway
+  skill from a linear model and MPC along the planner path, episodes of interaction until 0.9
+  held-out success, beside the DMP and CEM skills counted the same way.
 
 ``python benchmarks/bench_microdata.py``
 """
@@ -49,6 +52,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import _microdata_bo  # noqa: E402
+import _microdata_hallway  # noqa: E402
 import _microdata_mountaincar  # noqa: E402
 import _microdata_pendulum  # noqa: E402
 from benchmarks._report import emit  # noqa: E402
@@ -152,6 +156,7 @@ def main() -> None:
     _microdata_bo.figures()
     _microdata_pendulum.figures()
     _microdata_mountaincar.figures()
+    _microdata_hallway.figures()
 
 
 if __name__ == "__main__":

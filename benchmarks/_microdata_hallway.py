@@ -1,0 +1,67 @@
+"""Episodes of interaction until a continuous hallway option reaches its hallway from ≥ 0.9 of held-out starts.
+
+* ``model_based_hallway_skill_episodes`` — the model-based skill of
+  :mod:`skillworks.experiments.microdata_hallway` (one 60-step episode of smooth random commands,
+  a linear model, MPC along the planner path; one more episode and a refit while below the goal),
+  the random episode included; median over the eight hallway options × seeds 0–2, 20 held-out
+  starts each (``seds_hallway.room_starts`` over the room, ``seds_hallway.success``).  Peers, counted
+  the same way from the same starts: the DMP imitated from planner demonstrations, then CEM-refined
+  (``peer``), and the CEM-trained stable linear policy from ``train_skill``'s initial parameters
+  (target at the hallway; ``cem_peer_value``) and from its target at the room's centre
+  (``cem_room_value``).  ``explore8_value``: the model-based count when the random episode is only
+  8 steps (seed 0), so that the refit loop has to work.  A count that does not reach the goal
+  (10 episodes; 8 CEM generations of 80 episodes) is ``None`` in the per-option lists and makes
+  the median ``None`` once it is most of them.
+
+``python benchmarks/_microdata_hallway.py``
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from benchmarks._report import emit  # noqa: E402
+from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, model_based_episodes,  # noqa: E402
+                                                      peer_episodes)
+
+SEEDS = (0, 1, 2)
+OPTIONS = tuple(range(8))
+
+
+def _median(counts: list) -> float | None:
+    m = float(np.median([np.inf if c is None else c for c in counts]))
+    return m if np.isfinite(m) else None
+
+
+def figures() -> None:
+    """Run the model-based loop and the three peers on every option and seed; emit the figure."""
+    t = time.process_time()
+    ours = [model_based_episodes(i, MicrodataHallwayConfig(seed=s))["episodes"] for s in SEEDS for i in OPTIONS]
+    t_ours = time.process_time() - t
+    short = [model_based_episodes(i, MicrodataHallwayConfig(seed=0, explore_steps=8))["episodes"] for i in OPTIONS]
+    t = time.process_time()
+    peers = {kind: [peer_episodes(kind, i, MicrodataHallwayConfig(seed=s))["episodes"] for s in SEEDS for i in OPTIONS]
+             for kind in ("dmp", "stable_linear", "stable_linear_room")}
+    t_peers = time.process_time() - t
+    value, dmp = _median(ours), _median(peers["dmp"])
+    emit("model_based_hallway_skill_episodes", value, "episodes",
+         "DMP imitated from planner demonstrations, CEM-refined", dmp,
+         value / dmp if value is not None and dmp else None,
+         cem_peer="CEM stable linear policy, target initialised at the hallway",
+         cem_peer_value=_median(peers["stable_linear"]),
+         cem_room_value=_median(peers["stable_linear_room"]),
+         cem_room_reached=sum(c is not None for c in peers["stable_linear_room"]),
+         explore8_value=_median(short), per_option=ours, explore8_per_option=short,
+         peer_per_option=peers["dmp"], cem_per_option=peers["stable_linear"],
+         cem_room_per_option=peers["stable_linear_room"], options=len(OPTIONS), seeds=len(SEEDS),
+         heldout_starts=MicrodataHallwayConfig().heldout_starts, cpu_s=round(t_ours, 1), peer_cpu_s=round(t_peers, 1))
+
+
+if __name__ == "__main__":
+    figures()
