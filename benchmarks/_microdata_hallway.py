@@ -3,7 +3,7 @@
 * ``model_based_hallway_skill_episodes`` — the model-based skill of
   :mod:`skillworks.experiments.microdata_hallway` (one 60-step episode of smooth random commands,
   a linear model, MPC along the planner path; one more episode and a refit while below the goal),
-  the random episode included; median over the eight hallway options × seeds 0–2, 20 held-out
+  the random episode included; median over the eight hallway options × seeds 0–9, 20 held-out
   starts each (``seds_hallway.room_starts`` over the room, ``seds_hallway.success``).  Peers, counted
   the same way from the same starts: the DMP imitated from planner demonstrations, then CEM-refined
   (``peer``), and the CEM-trained stable linear policy from ``train_skill``'s initial parameters
@@ -30,7 +30,7 @@ from benchmarks._report import emit  # noqa: E402
 from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, model_based_episodes,  # noqa: E402
                                                       peer_episodes)
 
-SEEDS = (0, 1, 2)
+SEEDS = tuple(range(10))
 OPTIONS = tuple(range(8))
 
 

@@ -3,7 +3,7 @@
 * ``pendulum_swingup_model_based_episodes`` — real 100-step episodes (the random first one
   included) until an episode is held within 0.1 rad of upright for its last 20 steps, by the
   GP + iLQR-MPC loop of :func:`skillworks.experiments.microdata.pendulum_swingup`; median over
-  seeds 1–5 (goal ≤ 10).  Peer: the course's tabular Q-learning swing-up, the first training
+  seeds 1–10 (goal ≤ 10).  Peer: the course's tabular Q-learning swing-up, the first training
   budget of 125, 250, 500, … episodes (of 200 steps) whose greedy episode is held by the same
   rule (:func:`~skillworks.experiments.microdata.qlearning_episodes`), median over the same seeds.
 * ``gps_policy_success`` — the fraction of 100 held-out uniform starts (reset seeds 10⁶ + i)
@@ -29,7 +29,7 @@ from skills.gps import GPSConfig  # noqa: E402
 from skills.lqr import MPCConfig  # noqa: E402
 from skillworks.experiments.microdata import gps_success, pendulum_swingup, qlearning_episodes  # noqa: E402
 
-SEEDS = (1, 2, 3, 4, 5)
+SEEDS = tuple(range(1, 11))
 GPS = GPSConfig(rounds=3, hidden=(64, 64), obs_scale=(1.0, 1.0, 8.0), epochs=2000, samples=3,
                 mpc=MPCConfig(horizon=30, replan_every=5, iterations=5))
 
