@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ast
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -195,3 +196,17 @@ def test_installed_wheel_finds_its_skills_and_has_no_benchmarks(wheel, tmp_path)
                              capture_output=True, text=True)
         assert out.returncode == 0, out.stderr
         assert (tmp_path / args[-1] / "config.json").exists() and (tmp_path / args[-1] / "metrics.csv").exists()
+
+
+def test_nothing_outside_the_tests_cites_files_that_are_not_in_the_repository():
+    """The project states its facts and their public sources itself; no planning documents or tickets."""
+    pattern = re.compile(r"SPEC|PEERS|deliverable|issue [0-9]")
+    files = [ROOT / "README.md", ROOT / "pyproject.toml", ROOT / "mkdocs.yml",
+             *(p for folder in (*PACKAGES, "docs", "benchmarks", "examples", ".ci")
+               for p in (ROOT / folder).rglob("*")
+               if p.is_file() and p.suffix in (".py", ".md", ".toml", ".yml", "")
+               and not any(part.startswith(".venv") or part == "__pycache__" for part in p.parts))]
+    hits = [f"{p.relative_to(ROOT)}:{n}" for p in files
+            for n, line in enumerate(p.read_text(encoding="utf-8", errors="replace").splitlines(), 1)
+            if pattern.search(line)]
+    assert not hits, hits

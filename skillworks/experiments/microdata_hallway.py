@@ -66,7 +66,7 @@ __all__ = ["MicrodataHallwayConfig", "ModelMPCSkill", "explore", "fit_model", "w
 
 REFERENCE_SAMPLES = 400
 """Points of the smoothed path that the reference walks by arc length."""
-PEERS = ("dmp", "stable_linear", "stable_linear_room")
+PEER_KINDS = ("dmp", "stable_linear", "stable_linear_room")
 """The peer skills: the imitated DMP refined by CEM; the stable linear policy trained by CEM from its target
 at the hallway (as ``train_skill``), and from its target at the room's centre (not told where the hallway is)."""
 ROOM_TARGET_SPREAD = 1.5
@@ -287,12 +287,12 @@ def peer_episodes(kind: str, index: int, config: MicrodataHallwayConfig, layout:
     generation runs ``es_popsize × train_starts`` episodes (:func:`~.hallway_skills.rollout_batch`)
     scored as in ``train_skill``.
     """
-    if kind not in PEERS:
-        raise ValueError(f"kind must be one of {list(PEERS)}, got {kind!r}")
+    if kind not in PEER_KINDS:
+        raise ValueError(f"kind must be one of {list(PEER_KINDS)}, got {kind!r}")
     index = check_option(index, layout)
     seqs = np.random.SeedSequence([config.seed, index]).spawn(3)
     held_rng, run_rng = np.random.default_rng(seqs[1]), np.random.default_rng(seqs[2])
-    rng = np.random.default_rng(np.random.SeedSequence([config.seed, index, 1 + PEERS.index(kind)]))
+    rng = np.random.default_rng(np.random.SeedSequence([config.seed, index, 1 + PEER_KINDS.index(kind)]))
     room, target, doors, hit, away = option_geometry(layout, index)
     env = FourRoomsEnv(layout, max_episode_steps=10 * config.time_limit)
     env.reset(seed=config.seed)
@@ -332,6 +332,6 @@ def run(config: MicrodataHallwayConfig | None = None, layout: Layout = FOUR_ROOM
     out: dict[str, Any] = {"config": asdict(config),
                            "model_based": [model_based_episodes(i, config, layout) for i in config.options]}
     if peers:
-        for kind in PEERS:
+        for kind in PEER_KINDS:
             out[kind] = [peer_episodes(kind, i, config, layout) for i in config.options]
     return out
