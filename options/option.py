@@ -26,6 +26,7 @@ to its termination before the caller continues.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -44,6 +45,18 @@ def check_count(value: Any, what: str, optional: bool = True) -> int | None:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
         raise ValueError(f"{what} must be a positive integer{' or None' if optional else ''}, got {value!r}")
     return int(value)
+
+
+def check_positive(value: Any, what: str, allow_zero: bool = False) -> float:
+    """A finite real number ``> 0`` (``≥ 0`` when ``allow_zero``; a Python or numpy number, never a bool) as a
+    ``float``.  Anything else — ``0``, ``nan``, ``inf``, ``True``, ``"1"`` — raises ``ValueError``:
+    ``"<what> must be a finite number > 0, got <value>"`` (``≥ 0`` when ``allow_zero``).  The one check of
+    step sizes, weights, tolerances and other positive real settings, beside :func:`check_count`."""
+    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)):
+        v = float(value)
+        if math.isfinite(v) and (v >= 0.0 if allow_zero else v > 0.0):
+            return v
+    raise ValueError(f"{what} must be a finite number {'≥' if allow_zero else '>'} 0, got {value!r}")
 
 
 class InitiationError(ValueError):

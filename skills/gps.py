@@ -45,18 +45,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.protocol import check_count
+from options.protocol import check_count, check_positive
 
 from .base import Skill
 from .lqr import MPC, MPCConfig, QuadraticCost
 from .policies import mlp
-
-
-def _positive(value: Any, name: str, allow_zero: bool = False) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-    if not ok or not (0.0 <= float(value) if allow_zero else 0.0 < float(value)) or not float(value) < np.inf:
-        raise ValueError(f"{name} must be a finite number {'≥' if allow_zero else '>'} 0, got {value!r}")
-    return float(value)
 
 
 def _limits(u_min: Any, u_max: Any, m: int) -> tuple[np.ndarray, np.ndarray]:
@@ -139,7 +132,7 @@ class DistilledPolicy(Skill):
         if u.shape != (x.shape[0], self.act_dim) or not np.all(np.isfinite(u)):
             raise ValueError(f"actions must be a finite array of shape ({x.shape[0]}, {self.act_dim}), got {u.shape}")
         y = torch.as_tensor(u)
-        opt = torch.optim.Adam(self.net.parameters(), lr=_positive(lr, "lr"))
+        opt = torch.optim.Adam(self.net.parameters(), lr=check_positive(lr, "lr"))
         for _ in range(check_count(epochs, "epochs", optional=False)):
             opt.zero_grad()
             loss = ((self._raw(x) - y) ** 2).sum(dim=1).mean()
@@ -179,7 +172,7 @@ def guiding_trajectory(dynamics: Callable, cost: QuadraticCost, x0: Any, u_min: 
     > 0.  ``dynamics(X (N, n), U (N, m))`` is batched.  The controller at step ``t`` is the plan's
     affine law ``v = v̄ + K(z − z̄)`` re-centred on the visited state.
     """
-    lam = _positive(penalty, "penalty", allow_zero=True)
+    lam = check_positive(penalty, "penalty", allow_zero=True)
     lo, hi = _limits(u_min, u_max, cost.m)
     T = check_count(horizon, "horizon", optional=False)
     ref = None if policy is None else copy.deepcopy(policy)
@@ -252,9 +245,9 @@ class GPSConfig:
         if isinstance(self.samples, (bool, np.bool_)) or not isinstance(self.samples, (int, np.integer)) \
                 or self.samples < 0:
             raise ValueError(f"samples must be an integer ≥ 0, got {self.samples!r}")
-        self.penalty = _positive(self.penalty, "penalty")
-        self.penalty_growth = _positive(self.penalty_growth, "penalty_growth")
-        self.lr = _positive(self.lr, "lr")
+        self.penalty = check_positive(self.penalty, "penalty")
+        self.penalty_growth = check_positive(self.penalty_growth, "penalty_growth")
+        self.lr = check_positive(self.lr, "lr")
         noise = np.asarray(self.noise, dtype=float)
         if noise.ndim > 1 or not np.all(np.isfinite(noise)) or np.any(noise < 0):
             raise ValueError(f"noise must be a scalar or vector of finite stds ≥ 0, got {self.noise!r}")

@@ -57,7 +57,7 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
-from options.protocol import Budget, Callback, Learner, check_count, episode_stats
+from options.protocol import Budget, Callback, Learner, check_count, check_positive, episode_stats
 from options.values import discounted_returns
 
 from .gradients import POLICIES
@@ -146,7 +146,7 @@ def _real(value: Any, name: str, ok: Callable[[float], bool], what: str) -> floa
 
 
 def _check_ridge(ridge: Any) -> float:
-    return _real(ridge, "ridge", lambda v: v >= 0, "a finite number ≥ 0")
+    return check_positive(ridge, "ridge", allow_zero=True)
 
 
 def _check_gamma(gamma: Any) -> float:
@@ -273,7 +273,7 @@ class _NaturalLearner(Learner):
     def __init__(self, env: Any, policy: TorchPolicy, cfg: NaturalConfig, seed: int | None):
         self.policy = check_categorical(policy)
         cfg.gamma = _check_gamma(cfg.gamma)
-        cfg.lr = _real(cfg.lr, "lr", lambda v: v > 0, "a finite number > 0")
+        cfg.lr = check_positive(cfg.lr, "lr")
         cfg.episodes_per_update = check_count(cfg.episodes_per_update, "episodes_per_update", optional=False)
         cfg.ridge = _check_ridge(cfg.ridge)
         self._init_protocol(seed)

@@ -64,6 +64,7 @@ from scipy.optimize import minimize
 from sklearn.mixture import GaussianMixture
 
 from options import checkpoint
+from options.protocol import check_count
 
 from .base import Skill
 
@@ -75,12 +76,6 @@ def _positive(value: Any, name: str) -> float:
             or not (np.isfinite(value) and value > 0):
         raise ValueError(f"{name} must be a positive finite number, got {value!r}")
     return float(value)
-
-
-def _count(value: Any, name: str) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be a positive integer, got {value!r}")
-    return int(value)
 
 
 class SEDS(Skill):
@@ -104,8 +99,8 @@ class SEDS(Skill):
     def __init__(self, n_dims: int = 2, n_components: int = 3, attractor: Any = 0.0, margin: float = 0.05,
                  action_scale: float = 1.0, speed_gain: float = 1.0, reg_covar: float = 1e-2,
                  ridge: float = 1e-3, seed: int = 0) -> None:
-        self.n_dims = _count(n_dims, "n_dims")
-        self.n_components = _count(n_components, "n_components")
+        self.n_dims = check_count(n_dims, "n_dims", optional=False)
+        self.n_components = check_count(n_components, "n_components", optional=False)
         self.margin = _positive(margin, "margin")
         self.action_scale = _positive(action_scale, "action_scale")
         self.speed_gain = _positive(speed_gain, "speed_gain")
@@ -297,7 +292,7 @@ class SEDS(Skill):
         X, V = self._demos(ts, Ys, velocities)
         if len(X) < self.n_components:
             raise ValueError(f"the demonstrations hold {len(X)} samples, fewer than n_components = {self.n_components}")
-        max_iter = _count(max_iter, "max_iter")
+        max_iter = check_count(max_iter, "max_iter", optional=False)
         ends = [np.asarray(Y, dtype=float)[-1] for Y in (Ys if many else [Ys])]
         self.attractor = np.mean(ends, axis=0) if attractor is None else attractor
         gmm = GaussianMixture(self.n_components, covariance_type="full", reg_covar=self.reg_covar,

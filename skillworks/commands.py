@@ -25,6 +25,7 @@ from importlib import metadata
 from pathlib import Path
 from typing import Annotated, Any, Callable, Generic, TypeVar
 
+import numpy as np
 import tyro
 
 from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
@@ -74,6 +75,13 @@ def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tupl
     for name in discounts:
         if not 0.0 < getattr(config, name) <= 1.0:
             raise ValueError(f"{name} must be in (0, 1], got {getattr(config, name)}")
+
+
+def check_seed_value(seed: Any) -> int:
+    """``seed`` as an ``int`` if it is an integer ≥ 0 (never a bool), else ``ValueError``."""
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed must be an integer ≥ 0, got {seed!r}")
+    return int(seed)
 
 
 def check_seed(config: Any, names: tuple[str, ...] = ("seed",)) -> None:

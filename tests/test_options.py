@@ -178,3 +178,20 @@ def test_initiation_mask_and_tabular_validation():
         TabularOption("bad", np.ones(3, bool), np.zeros(3, int), np.full(3, 2.0))
     with pytest.raises(ValueError, match="no action in state"):
         TabularOption("bad", np.ones(2, bool), np.array([0, -1]), np.ones(2)).policy(1)
+
+
+@pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), True, np.bool_(True), "1", None])
+def test_check_positive_refuses_what_is_not_a_finite_positive_real(bad):
+    from options.option import check_positive
+
+    with pytest.raises(ValueError, match=r"^lr must be a finite number > 0, got "):
+        check_positive(bad, "lr")
+
+
+def test_check_positive_returns_a_float_and_admits_zero_only_when_asked():
+    from options.option import check_positive
+
+    assert check_positive(np.float32(0.5), "lr") == 0.5 and type(check_positive(3, "lr")) is float
+    assert check_positive(0, "penalty", allow_zero=True) == 0.0
+    with pytest.raises(ValueError, match="penalty must be a finite number ≥ 0, got -1"):
+        check_positive(-1, "penalty", allow_zero=True)

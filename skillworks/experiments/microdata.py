@@ -44,29 +44,17 @@ from typing import Any
 
 import numpy as np
 
-from options.option import check_count
+from options.option import check_count, check_positive
 from skills.dynamics import GPModel, TransitionBuffer
 from skills.gps import GPSConfig, GPSResult, guided_policy_search
 from skills.lqr import MPC, MPCConfig, QuadraticCost
 from worlds.pendulum import DT, GRAVITY, LENGTH, MASS, MAX_SPEED, MAX_TORQUE, SUBSTEPS, PendulumEnv
 
+from ..commands import check_seed_value
 from .course import qlearning_swingup
 
 SYMMETRY_OFFSET = 0.01
 """``ε`` of the cost's reference ``(ε, −1, 0)`` (see the module)."""
-
-
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer ≥ 0, got {seed!r}")
-    return int(seed)
-
-
-def _positive(value: Any, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not 0.0 < float(value) < np.inf:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 def features(obs: Any) -> np.ndarray:
@@ -112,7 +100,7 @@ def swingup_cost() -> QuadraticCost:
 def held_upright(thetas: Any, hold: int = 20, tolerance: float = 0.1) -> bool:
     """Whether the last ``hold`` angles of an episode are all within ``tolerance`` rad of upright (θ = π)."""
     hold = check_count(hold, "hold", optional=False)
-    tolerance = _positive(tolerance, "tolerance")
+    tolerance = check_positive(tolerance, "tolerance")
     th = np.asarray(thetas, dtype=float)
     if th.ndim != 1 or not np.all(np.isfinite(th)):
         raise ValueError(f"thetas must be a finite 1-D sequence of angles, got shape {th.shape}")
@@ -160,8 +148,8 @@ class MicrodataConfig:
     def __post_init__(self) -> None:
         for name in ("max_episodes", "hold", "max_points", "gp_iterations"):
             setattr(self, name, check_count(getattr(self, name), name, optional=False))
-        self.tolerance = _positive(self.tolerance, "tolerance")
-        self.min_noise = _positive(self.min_noise, "min_noise")
+        self.tolerance = check_positive(self.tolerance, "tolerance")
+        self.min_noise = check_positive(self.min_noise, "min_noise")
         if not isinstance(self.mpc, MPCConfig):
             raise TypeError(f"mpc must be an MPCConfig, got {self.mpc!r}")
 
@@ -213,7 +201,7 @@ def pendulum_swingup(seed: int = 0, config: MicrodataConfig | None = None) -> di
     ``held``, per-episode ``returns`` and ``final_errors`` (the largest ``|θ − π|`` over each
     episode's last ``hold`` steps).
     """
-    seed = _check_seed(seed)
+    seed = check_seed_value(seed)
     cfg = config or MicrodataConfig()
     rng = np.random.default_rng(seed)
     env = PendulumEnv(continuous=True)
@@ -243,8 +231,8 @@ def qlearning_episodes(seed: int = 0, budgets: Sequence[int] = (125, 250, 500, 1
     ``seed``; held means its largest ``|θ − π|`` over the last ``hold`` steps is < ``tolerance``.
     ``episodes`` is ``None`` when no budget is held.
     """
-    seed = _check_seed(seed)
-    tolerance = _positive(tolerance, "tolerance")
+    seed = check_seed_value(seed)
+    tolerance = check_positive(tolerance, "tolerance")
     tried = []
     for budget in budgets:
         res = qlearning_swingup(episodes=check_count(budget, "budget", optional=False), seed=seed, hold=hold)
@@ -279,7 +267,7 @@ def success_rate(make_skill: Callable[[], Any], starts: Sequence[int], hold: int
 def pendulum_gps(seed: int = 0, starts: int = 30, config: GPSConfig | None = None) -> GPSResult:
     """Guided policy search (:func:`skills.gps.guided_policy_search`) on the true pendulum model
     (:func:`pendulum_step`, :func:`swingup_cost`, torques in ±5) from ``starts`` seeded uniform starts."""
-    seed = _check_seed(seed)
+    seed = check_seed_value(seed)
     rng = np.random.default_rng(seed)
     obs = np.stack([rng.uniform(0.0, 2 * np.pi, check_count(starts, "starts", optional=False)),
                     rng.uniform(-1.0, 1.0, starts)], axis=1)

@@ -41,28 +41,17 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from options.option import check_count
+from options.option import check_count, check_positive
 from skills.dynamics import TransitionBuffer, check_rows, check_transitions
 from skills.lqr import ILQRConfig, QuadraticCost, ilqr, rollout
+
+from ..commands import check_seed_value
 
 ENV_ID = "MountainCarContinuous-v0"
 MIN_POSITION, MAX_POSITION, MAX_SPEED = -1.2, 0.6, 0.07
 """The environment's position and speed limits (Gymnasium's ``Continuous_MountainCarEnv``)."""
 SOLVED_RETURN = float(gym.spec(ENV_ID).reward_threshold)
 """A return above this (90) solves the task: Gymnasium's reward threshold for ``MountainCarContinuous-v0``."""
-
-
-def _check_seed(seed: Any) -> int:
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer ≥ 0, got {seed!r}")
-    return int(seed)
-
-
-def _positive(value: Any, name: str) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not 0.0 < float(value) < np.inf:
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)
 
 
 def mountaincar_features(states: Any, actions: Any) -> np.ndarray:
@@ -143,8 +132,8 @@ class MountainCarConfig:
                 or not MIN_POSITION < float(self.target) <= MAX_POSITION:
             raise ValueError(f"target must be a position in (−1.2, 0.6], got {self.target!r}")
         self.target = float(self.target)
-        self.terminal_weight = _positive(self.terminal_weight, "terminal_weight")
-        self.action_weight = _positive(self.action_weight, "action_weight")
+        self.terminal_weight = check_positive(self.terminal_weight, "terminal_weight")
+        self.action_weight = check_positive(self.action_weight, "action_weight")
 
 
 def deadline_cost(config: MountainCarConfig) -> QuadraticCost:
@@ -228,7 +217,7 @@ def mountaincar_model_based(seed: int = 0, config: MountainCarConfig | None = No
     environment's generator.  Returns ``episodes`` (``None`` when no return > 90 within
     ``max_episodes``), per-episode ``returns`` and ``lengths``, and the last fitted ``theta``.
     """
-    seed = _check_seed(seed)
+    seed = check_seed_value(seed)
     cfg = config or MountainCarConfig()
     if not isinstance(cfg, MountainCarConfig):
         raise TypeError(f"config must be a MountainCarConfig, got {cfg!r}")
