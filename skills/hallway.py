@@ -180,17 +180,29 @@ def demonstration(waypoints: np.ndarray, duration: float, dt: float) -> tuple[np
     return t, Y
 
 
+def planner_demonstrations(layout: Layout, room: int, starts: list[Cell],
+                           target: Cell) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``(ts, Ys)``: the planner path from each of ``starts`` to ``target``, smoothed by :func:`demonstration`."""
+    ts, Ys = [], []
+    for cell in starts:
+        path = planner_path(layout, room, cell, target)
+        t, Y = demonstration([physics.cell_center(layout, c) for c in path], DMP_DURATION, DT)
+        ts.append(t)
+        Ys.append(Y)
+    return ts, Ys
+
+
 def imitated_dmp(layout: Layout, room: int, target: Cell, rng: np.random.Generator, n_demos: int = 8) -> DMP:
     """A DMP imitated from planner demonstrations out of ``n_demos`` room cells, its goal at ``target``'s centre."""
     cells = [c for c in sorted(layout.rooms[room], key=layout.index.__getitem__) if c != target]
     picks = rng.choice(len(cells), size=min(n_demos, len(cells)), replace=False)
     goal = np.array(physics.cell_center(layout, target))
-    ts, Ys = [], []
-    for i in sorted(picks.tolist()):
-        path = planner_path(layout, room, cells[i], target)
-        t, Y = demonstration([physics.cell_center(layout, c) for c in path], DMP_DURATION, DT)
-        ts.append(t)
-        Ys.append(Y)
+    ts, Ys = planner_demonstrations(layout, room, [cells[i] for i in sorted(picks.tolist())], target)
+    return dmp_from_demonstrations(ts, Ys, goal)
+
+
+def dmp_from_demonstrations(ts: list[np.ndarray], Ys: list[np.ndarray], goal: np.ndarray) -> DMP:
+    """The hallway skills' DMP (velocity tracking) imitating ``(ts, Ys)`` (ridge 1e-6), its goal set to ``goal``."""
     dmp = DMP(2, n_basis=DMP_BASIS, duration=DMP_DURATION, dt=DT, kp=DMP_KP, kd=1.0, feedforward=0.0)
     dmp.imitate(ts, Ys, ridge=1e-6)
     dmp.goal = goal

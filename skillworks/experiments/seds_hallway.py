@@ -39,7 +39,7 @@ from options.execution import run_option
 from options.option import Option
 from options.regions import hallway_regions
 from skills.dmp import DMP
-from skills.hallway import (DMP_BASIS, DMP_DURATION, DMP_KP, DT, MAX_SPEED, demonstration, planner_path,
+from skills.hallway import (MAX_SPEED, dmp_from_demonstrations, planner_demonstrations, planner_path,
                             velocity_skill)
 from skills.seds import SEDS
 from worlds import physics
@@ -108,13 +108,7 @@ def hallway_demonstrations(layout: Layout, room: int, target: Cell, rng: np.rand
     length = {c: len(planner_path(layout, room, c, target)) for c in cells}
     near = sorted(cells, key=lambda c: (length[c], layout.index[c]))[:max(1, int(round(near_fraction * len(cells))))]
     picks = rng.choice(len(near), size=min(n_demos, len(near)), replace=False)
-    ts, Ys = [], []
-    for i in sorted(picks.tolist()):
-        path = planner_path(layout, room, near[i], target)
-        t, Y = demonstration([physics.cell_center(layout, c) for c in path], DMP_DURATION, DT)
-        ts.append(t)
-        Ys.append(Y)
-    return ts, Ys
+    return planner_demonstrations(layout, room, [near[i] for i in sorted(picks.tolist())], target)
 
 
 def fit_skills(layout: Layout, index: int, config: SedsHallwayConfig,
@@ -126,9 +120,7 @@ def fit_skills(layout: Layout, index: int, config: SedsHallwayConfig,
     seds = SEDS(2, config.n_components, margin=config.margin, action_scale=MAX_SPEED, speed_gain=config.speed_gain,
                 seed=int(rng.integers(2**31)))
     seds.fit(ts, Ys, attractor=goal)
-    dmp = DMP(2, n_basis=DMP_BASIS, duration=DMP_DURATION, dt=DT, kp=DMP_KP, kd=1.0, feedforward=0.0)
-    dmp.imitate(ts, Ys, ridge=1e-6)
-    dmp.goal = goal
+    dmp = dmp_from_demonstrations(ts, Ys, goal)
     X = np.concatenate(Ys)
     return seds, dmp, np.stack([X.min(axis=0), X.max(axis=0)])
 
