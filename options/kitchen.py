@@ -69,13 +69,17 @@ class KitchenView:
         """``(n, 4)``: x, y, cos θ, sin θ per block."""
         return np.asarray(obs[self._b0:self._t0], dtype=float).reshape(self.n_blocks, 4)
 
-    def done(self, obs) -> np.ndarray:
-        """``bool[n]``: every corner of block ``i`` lies in its target's cells."""
+    def corner_cells(self, obs) -> tuple[np.ndarray, np.ndarray]:
+        """``(rows, cols)``, each ``int[n, 4]``: the cell of every corner of every block, clipped to the map."""
         b = self.blocks(obs)
         corners = physics.box_corners(b[:, 0], b[:, 1], b[:, 2], b[:, 3], self.half, self.half)
         cells = physics.cells_of(self.layout, corners)
         H, W = self.layout.height, self.layout.width
-        rows, cols = np.clip(cells[..., 0], 0, H - 1), np.clip(cells[..., 1], 0, W - 1)
+        return np.clip(cells[..., 0], 0, H - 1), np.clip(cells[..., 1], 0, W - 1)
+
+    def done(self, obs) -> np.ndarray:
+        """``bool[n]``: every corner of block ``i`` lies in its target's cells."""
+        rows, cols = self.corner_cells(obs)
         return self._masks[np.arange(self.n_blocks)[:, None], rows, cols].all(axis=1)
 
     def distances(self, obs) -> np.ndarray:

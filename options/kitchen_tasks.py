@@ -66,11 +66,7 @@ class TaskView(KitchenView):
 
     def done(self, obs) -> np.ndarray:
         """``bool[n]``: every corner of dish ``i`` lies in its target region's cells."""
-        b = self.blocks(obs)
-        corners = geometry.box_corners(b[:, 0], b[:, 1], b[:, 2], b[:, 3], self.half, self.half)
-        cells = geometry.cells_of(self.layout, corners)
-        H, W = self.layout.height, self.layout.width
-        rows, cols = np.clip(cells[..., 0], 0, H - 1), np.clip(cells[..., 1], 0, W - 1)
+        rows, cols = self.corner_cells(obs)
         return self.region_masks[self.regions(obs)[:, None], rows, cols].all(axis=1)
 
 
