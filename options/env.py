@@ -97,8 +97,8 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from .execution import DEFAULT_MAX_OPTION_STEPS, check_gamma, run_option
-from .option import Option, check_count, initiation_masks
+from .execution import DEFAULT_MAX_OPTION_STEPS, run_option
+from .option import Option, check_count, check_gamma, initiation_masks
 from .transition import Transition
 
 __all__ = ["OptionsEnv"]

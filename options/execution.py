@@ -31,28 +31,13 @@ from typing import Any, Callable
 
 import numpy as np
 
-from .option import Option, check_count
+from .option import Option, check_count, check_gamma
 from .transition import Transition
 
 __all__ = ["OptionResult", "RunawayOptionError", "run_option", "DEFAULT_MAX_OPTION_STEPS"]
 
 DEFAULT_MAX_OPTION_STEPS = 10_000
 """The default safety cap on one execution of an option, in primitive steps."""
-
-
-def check_gamma(gamma: Any, who: str = "gamma") -> float:
-    """``gamma`` as a float; :class:`ValueError` unless it is a finite real number in ``(0, 1]``.
-
-    The one check of a discount, shared by :func:`run_option` and :class:`options.env.OptionsEnv`.
-    bool, complex, strings and NaN are refused.
-    """
-    if type(gamma) is float and 0.0 < gamma <= 1.0:  # the common case, without further cost
-        return gamma
-    if isinstance(gamma, (int, float, np.integer, np.floating)) and not isinstance(gamma, (bool, np.bool_)):
-        g = float(gamma)
-        if 0.0 < g <= 1.0:  # NaN fails both comparisons
-            return g
-    raise ValueError(f"{who} must be a finite number in (0, 1], got {gamma!r}")
 
 
 class RunawayOptionError(RuntimeError):

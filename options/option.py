@@ -59,6 +59,22 @@ def check_positive(value: Any, what: str, allow_zero: bool = False) -> float:
     raise ValueError(f"{what} must be a finite number {'≥' if allow_zero else '>'} 0, got {value!r}")
 
 
+def check_gamma(gamma: Any, who: str = "gamma") -> float:
+    """``gamma`` as a float; :class:`ValueError` unless it is a finite real number in ``(0, 1]``.
+
+    The one check of a discount, shared by :func:`~options.execution.run_option`,
+    :class:`options.env.OptionsEnv` and the skill learners.
+    bool, complex, strings and NaN are refused.
+    """
+    if type(gamma) is float and 0.0 < gamma <= 1.0:  # the common case, without further cost
+        return gamma
+    if isinstance(gamma, (int, float, np.integer, np.floating)) and not isinstance(gamma, (bool, np.bool_)):
+        g = float(gamma)
+        if 0.0 < g <= 1.0:  # NaN fails both comparisons
+            return g
+    raise ValueError(f"{who} must be a finite number in (0, 1], got {gamma!r}")
+
+
 class InitiationError(ValueError):
     """An option was started outside its initiation set."""
 

@@ -53,7 +53,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import checkpoint
-from .option import check_count, check_positive  # noqa: F401  (check_positive: for skills, see the import rules)
+from .option import check_count, check_gamma, check_positive  # noqa: F401  (for skills, see the import rules)
 
 __all__ = [
     "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered", "check_mask",

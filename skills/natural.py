@@ -46,9 +46,8 @@ configuration, the policy's parameters and its sampler state; ``load(path, env=e
 
 from __future__ import annotations
 
-import math
 import warnings
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -57,7 +56,7 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
-from options.protocol import Budget, Callback, Learner, check_count, check_positive, episode_stats
+from options.protocol import Budget, Callback, Learner, check_count, check_gamma, check_positive, episode_stats
 from options.values import discounted_returns
 
 from .gradients import POLICIES
@@ -137,21 +136,8 @@ def score_functions(policy: TorchPolicy, obs: Any, actions: Any) -> np.ndarray:
     return jac[np.arange(len(a)), a] - np.einsum("na,nap->np", probs, jac)
 
 
-def _real(value: Any, name: str, ok: Callable[[float], bool], what: str) -> float:
-    """``value`` as a float if it is a finite real number (never a bool) with ``ok(value)``, else ValueError."""
-    if isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_)) \
-            and math.isfinite(value) and ok(float(value)):
-        return float(value)
-    raise ValueError(f"{name} must be {what}, got {value!r}")
-
-
 def _check_ridge(ridge: Any) -> float:
     return check_positive(ridge, "ridge", allow_zero=True)
-
-
-def _check_gamma(gamma: Any) -> float:
-    """``gamma`` as a float; ValueError unless it is a finite real number in ``(0, 1]``."""
-    return _real(gamma, "gamma", lambda v: 0 < v <= 1, "a finite number in (0, 1]")
 
 
 def fisher_matrix(scores: Any, weights: Any = None) -> np.ndarray:
@@ -208,7 +194,7 @@ def npg_direction(policy: TorchPolicy, episodes: Sequence[Episode], gamma: float
     episodes are every trajectory of a finite MDP weighted by its probability.  ``b_t`` is
     the weighted mean of ``G_t`` over the episodes that reach step ``t`` (0 without ``baseline``).
     """
-    gamma = _check_gamma(gamma)
+    gamma = check_gamma(gamma)
     w = _episode_weights(len(episodes), weights)
     scores, disc, which = _stacked_scores(policy, episodes, gamma)
     returns = [discounted_returns(e.rewards, gamma) for e in episodes]
@@ -232,7 +218,7 @@ def enac_direction(policy: TorchPolicy, episodes: Sequence[Episode], gamma: floa
     Peters & Schaal 2008, "Natural Actor-Critic", episodic NAC; ``weights`` as in
     :func:`npg_direction`.  ``λ = 0`` takes the minimum-norm least-squares solution.
     """
-    gamma = _check_gamma(gamma)
+    gamma = check_gamma(gamma)
     lam = _check_ridge(ridge)
     w = _episode_weights(len(episodes), weights)
     scores, disc, which = _stacked_scores(policy, episodes, gamma)
@@ -272,7 +258,7 @@ class _NaturalLearner(Learner):
 
     def __init__(self, env: Any, policy: TorchPolicy, cfg: NaturalConfig, seed: int | None):
         self.policy = check_categorical(policy)
-        cfg.gamma = _check_gamma(cfg.gamma)
+        cfg.gamma = check_gamma(cfg.gamma)
         cfg.lr = check_positive(cfg.lr, "lr")
         cfg.episodes_per_update = check_count(cfg.episodes_per_update, "episodes_per_update", optional=False)
         cfg.ridge = _check_ridge(cfg.ridge)
