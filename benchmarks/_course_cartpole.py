@@ -17,6 +17,11 @@ Figures (medians over ``SEEDS``):
 * ``cartpole_reinforce_first_500_episode`` — ours' first 500-step episode, for contrast;
   peer: the earlier protocol's (the same quantity, where it stops).
 
+Beside each median: the IQM over the seeds with its 95 % stratified-bootstrap interval (and the
+peer's), and the probability that a run of ours beats one of the peer's — fewer episodes, or a longer
+greedy mean (``_report.seed_summary``; a seed that misses counts as ``BUDGET + 1`` in the IQM, as in
+the median, and loses to every seed that does not).
+
 ``python benchmarks/_course_cartpole.py [--seeds K] [--first-seed S] [--budget N] [--workers W]``
 """
 
@@ -32,7 +37,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 
 BUDGET = 1000
 SEEDS = (10, 11, 12, 13, 14)
@@ -71,17 +76,20 @@ def figures(seeds: tuple[int, ...] = SEEDS, budget: int = BUDGET, workers: int =
               "seconds_per_seed": round(statistics.mean(r["seconds"] for r in ours), 1)}
     emit("cartpole_reinforce_criterion_episode", statistics.median(criterion), "episodes",
          per_seed=criterion, not_met=[r["seed"] for r in ours if r["criterion_at"] is None], goal_at_most=400,
-         **common)
+         **common, **seed_summary([r["criterion_at"] for r in ours], cap=budget + 1))
     greedy, peer_greedy = statistics.median(r["greedy_mean"] for r in ours), statistics.median(
         r["greedy_mean"] for r in peer)
     emit("cartpole_reinforce_greedy_mean", greedy, "steps", peer=PEER, peer_value=peer_greedy,
          ratio=greedy / peer_greedy, per_seed=[r["greedy_mean"] for r in ours],
-         peer_per_seed=[r["greedy_mean"] for r in peer], eval_episodes=100, goal_at_least=475, **common)
+         peer_per_seed=[r["greedy_mean"] for r in peer], eval_episodes=100, goal_at_least=475, **common,
+         **seed_summary([r["greedy_mean"] for r in ours], [r["greedy_mean"] for r in peer]))
     first = [r["first_500_at"] if r["first_500_at"] is not None else budget + 1 for r in ours]
     peer_first = [r["first_500_at"] if r["first_500_at"] is not None else budget + 1 for r in peer]
     emit("cartpole_reinforce_first_500_episode", statistics.median(first), "episodes", peer=PEER,
          peer_value=statistics.median(peer_first), ratio=statistics.median(first) / statistics.median(peer_first),
-         per_seed=first, peer_per_seed=peer_first, **common)
+         per_seed=first, peer_per_seed=peer_first, **common,
+         **seed_summary([r["first_500_at"] for r in ours], [r["first_500_at"] for r in peer], higher_is_better=False,
+                        cap=budget + 1, peer_cap=budget + 1))
 
 
 if __name__ == "__main__":

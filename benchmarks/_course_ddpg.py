@@ -18,7 +18,10 @@ the networks, 64-64 instead of 400-300, and ``learning_starts`` = 1000 instead o
 (one torch thread per run, two runs at a time).
 
 Ratio: returns here are negative costs, so ``ratio = ours / peer`` is the ratio of the
-costs ``(−ours)/(−peer)``: below 1 means our DDPG ends with the lower cost (better).
+costs ``(−ours)/(−peer)``: below 1 means our DDPG ends with the lower cost (better).  Beside the
+medians: the IQM over the seeds with its 95 % stratified-bootstrap interval, the peer's, and the
+probability that a seed of ours ends with a higher return than one of the peer's
+(``_report.seed_summary``).
 
 ``python benchmarks/_course_ddpg.py [--budget N] [--seeds K] [--workers W]`` (run it in
 the venv that has stable-baselines3).  At the defaults the 20 runs take about 10 CPU-minutes
@@ -39,7 +42,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 
 BUDGET = 10_000
 SEEDS = (1, 2, 3, 4, 5)
@@ -119,7 +122,8 @@ def figures(budget: int = BUDGET, seeds: tuple[int, ...] = SEEDS, workers: int =
              budget_steps=budget, seeds=list(seeds), eval_episodes=EVAL_EPISODES,
              ours_per_seed=[round(r[3], 1) for r in by["ours"]], peer_per_seed=[round(r[3], 1) for r in by["peer"]],
              ours_train_s=round(sum(r[4] for r in by["ours"]), 1),
-             peer_train_s=round(sum(r[4] for r in by["peer"]), 1))
+             peer_train_s=round(sum(r[4] for r in by["peer"]), 1),
+             **seed_summary([r[3] for r in by["ours"]], [r[3] for r in by["peer"]]))
 
 
 if __name__ == "__main__":

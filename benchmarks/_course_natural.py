@@ -15,7 +15,11 @@ the baseline, as the course runs it (SGD, step 1e-6); REINFORCE without a baseli
 −500 (which neither REINFORCE reaches within its budget) are reported beside it.
 
 Figure ``pendulum_nac_vs_reinforce``: value = NAC's median episodes, ratio = REINFORCE
-(baseline) episodes / NAC episodes.  ``python benchmarks/_course_natural.py`` (about 2–4 min).
+(baseline) episodes / NAC episodes; beside them the IQM over the seeds with its 95 %
+stratified-bootstrap interval, REINFORCE's, and the probability that a NAC run needs fewer
+episodes than a REINFORCE run (``_report.seed_summary``; a run that never reaches the level counts
+as ``BUDGET + 1`` in the IQM and loses to every run that does).
+``python benchmarks/_course_natural.py`` (about 2–4 min).
 """
 
 from __future__ import annotations
@@ -27,7 +31,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from skillworks.experiments.pendulum_natural import (BUDGET, SEEDS, THRESHOLD, WINDOW,  # noqa: E402
                                                      pendulum_nac_vs_reinforce)
 
@@ -50,7 +54,8 @@ def figures() -> None:
          without_baseline_per_seed=[_finite(v) for v in plain["episodes"]],
          threshold=THRESHOLD, window=WINDOW, budget_episodes=BUDGET, ratio_is_lower_bound=bool(nac["median"] <= WINDOW),
          nac_median_to_harder=_finite(harder["median"]), harder_threshold=HARDER,
-         nac_per_seed_to_harder=[_finite(v) for v in harder["episodes"]])
+         nac_per_seed_to_harder=[_finite(v) for v in harder["episodes"]],
+         **seed_summary(nac["episodes"], ref["episodes"], higher_is_better=False, cap=BUDGET + 1, peer_cap=BUDGET + 1))
 
 
 if __name__ == "__main__":

@@ -14,7 +14,10 @@ so the figure is optimistic for REPS; with N = 20 and σ0 = 1 REPS shrinks its c
 early and never solves.  Peer: ``cma.CMAEvolutionStrategy`` run directly through its
 ask/tell loop (σ0 = 1, default population) in the same process.
 
-Figure ``particle_reps_episodes`` (ratio = ours / peer; extra keys: the per-seed episodes).
+Figure ``particle_reps_episodes`` (ratio = ours / peer; extra keys: the per-seed episodes, and
+the IQM over the seeds with its 95 % stratified-bootstrap interval, pycma's, and the probability
+that a REPS run needs fewer episodes than a pycma run, from ``_report.seed_summary``; an unsolved
+run counts as ``BUDGET + 1`` in the IQM and loses to every solved run).
 ``python benchmarks/_course_reps.py``.
 """
 
@@ -27,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from benchmarks.bench_es import BUDGET, SEEDS, episodes, pycma_direct, task  # noqa: E402
 from skills.policies import particle_structured  # noqa: E402
 from skills.reps import REPS  # noqa: E402
@@ -47,7 +50,8 @@ def figures() -> None:
     value, peer_value = float(np.median(ours)), float(np.median(peer))
     ratio = value / peer_value if np.isfinite(value) and np.isfinite(peer_value) else None
     emit("particle_reps_episodes", _finite(value), "episodes", "pycma", _finite(peer_value), ratio,
-         per_seed=[_finite(v) for v in ours], peer_per_seed=[_finite(v) for v in peer], budget_episodes=BUDGET)
+         per_seed=[_finite(v) for v in ours], peer_per_seed=[_finite(v) for v in peer], budget_episodes=BUDGET,
+         **seed_summary(ours, peer, higher_is_better=False, cap=BUDGET + 1, peer_cap=BUDGET + 1))
 
 
 if __name__ == "__main__":

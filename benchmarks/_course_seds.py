@@ -15,7 +15,10 @@ starts; ratio = ours / peer): ``seds_far_start_success``, ``seds_heldout_success
 δ = 0.05/s, a field that imitates the demonstrations more closely (mean relative squared
 velocity error in ``seds_fit_error``) and is trapped more often by the walls.
 δ = 0.5 was chosen after comparing δ ∈ {0.05, 0.2, 0.5} on these same seeds, so the main
-figures are optimistic for SEDS.  ``python benchmarks/_course_seds.py`` (about 1 min on 2 cores).
+figures are optimistic for SEDS.  Each success figure also carries the IQM of the per-seed success
+fractions with its 95 % stratified-bootstrap interval, the DMP's, and the probability that a seed's
+SEDS fraction exceeds a seed's DMP fraction (``_report.seed_summary``).
+``python benchmarks/_course_seds.py`` (about 1 min on 2 cores).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from skillworks.experiments.seds_hallway import SedsHallwayConfig, run  # noqa: E402
 
 PEER = "DMP (skillworks)"
@@ -46,10 +49,12 @@ def figures() -> None:
                           ("seds_door_start_success", "door")):
         ours, peer = main[f"seds_{where}_success"], main[f"dmp_{where}_success"]
         emit(figure, ours, "fraction", PEER, peer, _ratio(ours, peer), starts=main[f"{where}_starts"],
-             per_seed=main[f"seds_{where}_per_seed"], peer_per_seed=main[f"dmp_{where}_per_seed"], **common)
+             per_seed=main[f"seds_{where}_per_seed"], peer_per_seed=main[f"dmp_{where}_per_seed"], **common,
+             **seed_summary(main[f"seds_{where}_per_seed"], main[f"dmp_{where}_per_seed"]))
     ours, peer = small["seds_far_success"], small["dmp_far_success"]
     emit("seds_far_start_success_small_margin", ours, "fraction", PEER, peer, _ratio(ours, peer),
-         starts=small["far_starts"], per_seed=small["seds_far_per_seed"], seeds=config.seeds, margin=SMALL_MARGIN)
+         starts=small["far_starts"], per_seed=small["seds_far_per_seed"], seeds=config.seeds, margin=SMALL_MARGIN,
+         **seed_summary(small["seds_far_per_seed"], small["dmp_far_per_seed"]))
     emit("seds_fit_error", main["seds_fit_error_mean"], "relative squared velocity error",
          small_margin_value=small["seds_fit_error_mean"], **common)
 

@@ -18,7 +18,11 @@ seeds 11–20 BayesOpt solves 8 as well (median 58.0).
 
 Peer: lq-CMA-ES exactly as ``bench_es.py`` runs it (:class:`skills.optimizers.CMAES`,
 ``surrogate=True``, σ0 = 0.3 × the policy's scale, from θ = 0), budget 2000 episodes.
-Medians over seeds 1–10; ratio = ours / peer.  The goal is a median ≤ 30 episodes.
+Medians over seeds 1–10; ratio = ours / peer.  The goal is a median ≤ 30 episodes.  Beside them:
+the IQM over the seeds (unsolved seeds at the budget + 1, as in the median) with its 95 %
+stratified-bootstrap interval, the peer's, and the probability that a BayesOpt run needs fewer
+episodes than an lq-CMA-ES run (an unsolved run loses to every solved one), from
+``_report.seed_summary``.
 
 Figure: ``particle_bo_episodes``.  ``python benchmarks/_microdata_bo.py``
 """
@@ -33,7 +37,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from benchmarks.bench_es import BUDGET as PEER_BUDGET  # noqa: E402
 from benchmarks.bench_es import episodes, optimisers, task  # noqa: E402
 from skills import optimizers as O  # noqa: E402
@@ -70,7 +74,8 @@ def figures() -> None:
          unsolved_seeds=[s for s, v in zip(SEEDS, ours) if not np.isfinite(v)],
          best_returns=[round(float(r.value), 3) for r in runs], solved=int(np.isfinite(ours).sum()), goal=30,
          bounds=[LOW.tolist(), HIGH.tolist()],
-         seconds=round(bo_seconds, 1), peer_seconds=round(peer_seconds, 1))
+         seconds=round(bo_seconds, 1), peer_seconds=round(peer_seconds, 1),
+         **seed_summary(ours, peer, higher_is_better=False, cap=BUDGET + 1, peer_cap=PEER_BUDGET + 1))
 
 
 if __name__ == "__main__":

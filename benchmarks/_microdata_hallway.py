@@ -11,7 +11,11 @@
   (``cem_room_value``).  ``explore8_value``: the model-based count when the random episode is only
   8 steps (seed 0), so that the refit loop has to work.  A count that does not reach the goal
   (10 episodes; 8 CEM generations of 80 episodes) is ``None`` in the per-option lists and makes
-  the median ``None`` once it is most of them.
+  the median ``None`` once it is most of them.  Beside the median, the IQM over options × seeds
+  with its 95 % stratified-bootstrap interval (the seeds of each option resampled), the DMP peer's,
+  and the probability that a model-based count is below a DMP count (``_report.seed_summary``; a
+  count that does not reach the goal is its budget + 1, 11 or 641 episodes, in the IQM and loses
+  to every count that does).
 
 ``python benchmarks/_microdata_hallway.py``
 """
@@ -26,7 +30,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, model_based_episodes,  # noqa: E402
                                                       peer_episodes)
 
@@ -37,6 +41,11 @@ OPTIONS = tuple(range(8))
 def _median(counts: list) -> float | None:
     m = float(np.median([np.inf if c is None else c for c in counts]))
     return m if np.isfinite(m) else None
+
+
+def _by_seed(counts: list) -> list[list]:
+    """The seed-major list of counts as rows of seeds × columns of options."""
+    return [counts[k:k + len(OPTIONS)] for k in range(0, len(counts), len(OPTIONS))]
 
 
 def figures() -> None:
@@ -50,6 +59,8 @@ def figures() -> None:
              for kind in ("dmp", "stable_linear", "stable_linear_room")}
     t_peers = time.process_time() - t
     value, dmp = _median(ours), _median(peers["dmp"])
+    config = MicrodataHallwayConfig()
+    peer_budget = config.max_generations * config.es_popsize * config.train_starts
     emit("model_based_hallway_skill_episodes", value, "episodes",
          "DMP imitated from planner demonstrations, CEM-refined", dmp,
          value / dmp if value is not None and dmp else None,
@@ -60,7 +71,9 @@ def figures() -> None:
          explore8_value=_median(short), per_option=ours, explore8_per_option=short,
          peer_per_option=peers["dmp"], cem_per_option=peers["stable_linear"],
          cem_room_per_option=peers["stable_linear_room"], options=len(OPTIONS), seeds=len(SEEDS),
-         heldout_starts=MicrodataHallwayConfig().heldout_starts, cpu_s=round(t_ours, 1), peer_cpu_s=round(t_peers, 1))
+         heldout_starts=config.heldout_starts, cpu_s=round(t_ours, 1), peer_cpu_s=round(t_peers, 1),
+         **seed_summary(_by_seed(ours), _by_seed(peers["dmp"]), higher_is_better=False,
+                        cap=config.max_episodes + 1, peer_cap=peer_budget + 1))
 
 
 if __name__ == "__main__":

@@ -6,7 +6,10 @@
   :func:`skillworks.experiments.microdata_mountaincar.mountaincar_model_based`; median over
   seeds 1–10 (goal ≤ 10).  Peer: the lecture ES on a linear policy
   (:func:`skillworks.experiments.course.mountaincar`, population 100, 10 elites), its first
-  episode with a return > 90 (``solved_at``), median over the same seeds.
+  episode with a return > 90 (``solved_at``), median over the same seeds.  Beside the medians: the
+  IQM over the seeds with its 95 % stratified-bootstrap interval, the peer's, and the probability
+  that a model-based run needs fewer episodes than an ES run (``_report.seed_summary``; an unsolved
+  run counts as its budget + 1, 11 or 1001 episodes, in the IQM and loses to every solved run).
 
 ``python benchmarks/_microdata_mountaincar.py``
 """
@@ -21,11 +24,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from skillworks.experiments.course import mountaincar  # noqa: E402
-from skillworks.experiments.microdata_mountaincar import mountaincar_model_based  # noqa: E402
+from skillworks.experiments.microdata_mountaincar import MountainCarConfig, mountaincar_model_based  # noqa: E402
 
 SEEDS = tuple(range(1, 11))
+ES_POPSIZE, ES_ITERATIONS = 100, 10
+"""The peer's lecture ES: population and iterations (a budget of 1000 episodes)."""
 
 
 def _median(values: list[int | None]) -> float | None:
@@ -37,18 +42,21 @@ def _median(values: list[int | None]) -> float | None:
 def figures() -> None:
     """Run both methods on every seed and emit the figure."""
     t = time.process_time()
-    runs = [mountaincar_model_based(s) for s in SEEDS]
+    config = MountainCarConfig()
+    runs = [mountaincar_model_based(s, config) for s in SEEDS]
     ours = [r["episodes"] for r in runs]
     t_mb = time.process_time() - t
     t = time.process_time()
-    peers = [mountaincar(seed=s)["solved_at"] for s in SEEDS]
+    peers = [mountaincar(seed=s, popsize=ES_POPSIZE, max_iter=ES_ITERATIONS)["solved_at"] for s in SEEDS]
     value, peer = _median(ours), _median(peers)
     emit("mountaincar_model_based_episodes", value, "episodes",
          "lecture ES on a linear policy (course.mountaincar)", peer,
          value / peer if value is not None and peer is not None else None,
          per_seed=ours, peer_per_seed=peers, seeds=len(SEEDS),
          solved_returns=[round(r["returns"][-1], 2) for r in runs],
-         cpu_s=round(t_mb, 1), peer_cpu_s=round(time.process_time() - t, 1))
+         cpu_s=round(t_mb, 1), peer_cpu_s=round(time.process_time() - t, 1),
+         **seed_summary(ours, peers, higher_is_better=False, cap=config.max_episodes + 1,
+                        peer_cap=ES_POPSIZE * ES_ITERATIONS + 1))
 
 
 if __name__ == "__main__":

@@ -11,7 +11,11 @@ population), runs in the same process.
 Figures: ``particle_structured_episodes`` and ``particle_unstructured_episodes``
 (our best optimiser, lq-CMA-ES; peer pycma direct; ratio = ours / peer) and
 ``cma_episodes`` (our :class:`skills.optimizers.CMAES` in the driver on the
-structured task; peer pycma direct; ratio = ours / peer).
+structured task; peer pycma direct; ratio = ours / peer).  Beside each median, the
+interquartile mean over the seeds with its 95 % stratified-bootstrap interval, ours and the
+peer's, and the probability that a run of ours needs fewer episodes than one of the peer's
+(``benchmarks/_report.py``'s ``seed_summary``; an unsolved run counts as ``BUDGET + 1`` in the
+IQM and loses to every solved run).
 
 ``python benchmarks/bench_es.py [--bo]`` (``--bo`` adds Bayesian optimisation with a
 100-episode budget, which takes minutes).
@@ -19,7 +23,6 @@ structured task; peer pycma direct; ratio = ours / peer).
 
 from __future__ import annotations
 
-import json
 import sys
 import time
 from pathlib import Path
@@ -33,12 +36,7 @@ from skills.bayesopt import BayesOpt  # noqa: E402
 from skills.policies import particle_structured, particle_unstructured  # noqa: E402
 from worlds.particle import SOLVED_RETURN, batch_rollout  # noqa: E402
 
-try:
-    from benchmarks._report import emit
-except ImportError:  # pragma: no cover - run from elsewhere
-    def emit(figure, value, unit, peer=None, peer_value=None, ratio=None):
-        print(json.dumps({"figure": figure, "value": value, "unit": unit, "peer": peer,
-                          "peer_value": peer_value, "ratio": ratio}), flush=True)
+from benchmarks._report import emit, seed_summary  # noqa: E402
 
 SEEDS = (1, 2, 3, 4, 5)
 BUDGET = 2000
@@ -93,6 +91,7 @@ def main() -> None:
     cases = {"structured": (particle_structured(), np.zeros(6)),
              "unstructured": (particle_unstructured(), np.ones(6))}
     medians: dict[tuple[str, str], float] = {}
+    runs: dict[tuple[str, str], list[float]] = {}
     print(f"Particle, episodes to a return ≥ {SOLVED_RETURN} (median of seeds {SEEDS}, budget {BUDGET})")
     print(f"{'optimiser':36s} {'task':13s} {'median':>7s}  per seed                          time")
     for case, (policy, x0) in cases.items():
@@ -105,12 +104,12 @@ def main() -> None:
         for name, make in rows.items():
             t = time.perf_counter()
             budget = 100 if name.startswith("BayesOpt") else BUDGET
-            per_seed = [episodes(make, returns, s, budget) for s in SEEDS]
+            per_seed = runs[name, case] = [episodes(make, returns, s, budget) for s in SEEDS]
             medians[name, case] = float(np.median(per_seed))
             print(f"{name:36s} {case:13s} {fmt(medians[name, case]):>7s}  {[fmt(v) for v in per_seed]!s:34s}"
                   f"{time.perf_counter() - t:5.1f} s", flush=True)
         t = time.perf_counter()
-        per_seed = [pycma_direct(x0, returns, s) for s in SEEDS]
+        per_seed = runs["pycma (direct)", case] = [pycma_direct(x0, returns, s) for s in SEEDS]
         medians["pycma (direct)", case] = float(np.median(per_seed))
         print(f"{'pycma (direct), σ0 = 1':36s} {case:13s} {fmt(medians['pycma (direct)', case]):>7s}  "
               f"{[fmt(v) for v in per_seed]!s:34s}{time.perf_counter() - t:5.1f} s", flush=True)
@@ -120,13 +119,18 @@ def main() -> None:
     def finite(v):
         return v if np.isfinite(v) else None
 
+    def summary(name: str, case: str) -> dict:
+        return seed_summary(runs[name, case], runs["pycma (direct)", case], higher_is_better=False,
+                            cap=BUDGET + 1, peer_cap=BUDGET + 1)
+
     for case in cases:
         ours, peer = medians[best, case], medians["pycma (direct)", case]
         emit(f"particle_{case}_episodes", finite(ours), "episodes", "pycma (direct)", finite(peer),
-             ours / peer if np.isfinite(ours) and np.isfinite(peer) else None)
+             ours / peer if np.isfinite(ours) and np.isfinite(peer) else None, **summary(best, case))
     ours, peer = medians["CMA-ES (ours, σ0 = 1)", "structured"], medians["pycma (direct)", "structured"]
     emit("cma_episodes", finite(ours), "episodes", "cma", finite(peer),
-         ours / peer if np.isfinite(ours) and np.isfinite(peer) else None)
+         ours / peer if np.isfinite(ours) and np.isfinite(peer) else None,
+         **summary("CMA-ES (ours, σ0 = 1)", "structured"))
 
 
 if __name__ == "__main__":

@@ -21,7 +21,10 @@ Two controllers, two figures:
 Peers in the same run, on the real world: lq-CMA-ES (:class:`skills.optimizers.CMAES`,
 ``surrogate=True``, σ0 = 0.3 × the policy's scale, as ``bench_es.py`` runs it) and pycma
 (``cma.CMAEvolutionStrategy``, σ0 = 1) on the stable-linear policy; medians over seeds 1–10,
-budget 2000 episodes; ratio = ours / lq-CMA-ES.
+budget 2000 episodes; ratio = ours / lq-CMA-ES.  Beside the medians: the IQM over the seeds with
+its 95 % stratified-bootstrap interval, ours and lq-CMA-ES's, and the probability that a run of ours
+needs fewer episodes than one of lq-CMA-ES (``_report.seed_summary``; an unsolved run counts as
+``MAX_EPISODES + 1`` = 11, or ``ES_BUDGET + 1`` for the peer, in the IQM and loses to every solved run).
 
 Then, from their own files (each also runs alone):
 
@@ -55,7 +58,7 @@ import _microdata_bo  # noqa: E402
 import _microdata_hallway  # noqa: E402
 import _microdata_mountaincar  # noqa: E402
 import _microdata_pendulum  # noqa: E402
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from benchmarks.bench_es import episodes as es_episodes  # noqa: E402
 from benchmarks.bench_es import pycma_direct, task  # noqa: E402
 from skills import optimizers as O  # noqa: E402
@@ -131,7 +134,7 @@ def main() -> None:
     policy = particle_structured()
     scale, returns = policy.param_scale(), task(policy)
     print(f"Particle, real episodes to a return ≥ {SOLVED_RETURN} (median of seeds {SEEDS[0]}–{SEEDS[-1]})")
-    rows = {}
+    rows, per_seed = {}, {}
     for name, run in (
             ("model-based, iLQR-MPC", lambda s: model_based(lambda m, _s: mpc_controller(m), s)),
             ("model-based, stable-linear by lq-CMA-ES on the model", lambda s: model_based(policy_on_model, s)),
@@ -140,7 +143,7 @@ def main() -> None:
             ("pycma (σ0 = 1)", lambda s: (pycma_direct(np.zeros(6), returns, s, ES_BUDGET), []))):
         t = time.perf_counter()
         out = [run(s) for s in SEEDS]
-        eps = [o[0] for o in out]
+        eps = per_seed[name] = [o[0] for o in out]
         rows[name] = float(np.median(eps))
         last = [f"{o[1][-1]:.3f}" for o in out if o[1]]
         print(f"{name:54s} median {rows[name]:6.0f}  per seed {[f'{e:.0f}' for e in eps]}"
@@ -152,7 +155,9 @@ def main() -> None:
         ours = rows[name]
         emit(figure, finite(ours), "episodes", "lq-CMA-ES (skills.optimizers.CMAES, surrogate)", finite(peer),
              ours / peer if np.isfinite(ours) and np.isfinite(peer) else None,
-             pycma_episodes=finite(pycma), seeds=len(SEEDS))
+             pycma_episodes=finite(pycma), seeds=len(SEEDS),
+             **seed_summary(per_seed[name], per_seed["lq-CMA-ES (σ0 = 0.3)"], higher_is_better=False,
+                            cap=MAX_EPISODES + 1, peer_cap=ES_BUDGET + 1))
     _microdata_bo.figures()
     _microdata_pendulum.figures()
     _microdata_mountaincar.figures()
