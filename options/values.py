@@ -47,6 +47,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import checkpoint
+from .option import check_positive
 from .representations import Linear, ObservationError, Representation, Tabular, representation_from
 from .transition import Transition
 
@@ -89,16 +90,6 @@ def _check_transition(t: Transition) -> tuple[float, float]:
     if not math.isfinite(r):
         raise TransitionError(f"transition reward {r} is not finite")
     return r, d
-
-
-def _check_alpha(alpha: Any, name: str, allow_none: bool = False) -> float | None:
-    """``alpha`` as a float (or None where allowed); a clear error unless it is finite and > 0."""
-    if alpha is None and allow_none:
-        return None
-    if isinstance(alpha, bool) or not isinstance(alpha, (int, float, np.floating, np.integer)) \
-            or not math.isfinite(alpha) or alpha <= 0:
-        raise ValueError(f"{name}: alpha must be a finite number > 0, got {alpha!r}")
-    return float(alpha)
 
 
 def _backward_returns(rewards: Sequence[float], discounts: Sequence[float], bootstrap: float) -> np.ndarray:
@@ -232,7 +223,8 @@ class MonteCarloConfig:
     bootstrap_truncated: bool = True
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "alpha", _check_alpha(self.alpha, "MonteCarlo", allow_none=True))
+        if self.alpha is not None:
+            object.__setattr__(self, "alpha", check_positive(self.alpha, "MonteCarlo: alpha"))
         if not isinstance(self.first_visit, bool) or not isinstance(self.bootstrap_truncated, bool):
             raise ValueError("MonteCarlo: first_visit and bootstrap_truncated must be bools")
 
@@ -341,7 +333,7 @@ class TD0Config:
     alpha: float
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "alpha", _check_alpha(self.alpha, "TD0"))
+        object.__setattr__(self, "alpha", check_positive(self.alpha, "TD0: alpha"))
 
 
 class TD0(Estimator):
@@ -372,7 +364,7 @@ class NStepTDConfig:
         if isinstance(self.n, bool) or not isinstance(self.n, (int, np.integer)) or self.n < 1:
             raise ValueError(f"NStepTD: n must be an integer >= 1, got {self.n!r}")
         object.__setattr__(self, "n", int(self.n))
-        object.__setattr__(self, "alpha", _check_alpha(self.alpha, "NStepTD"))
+        object.__setattr__(self, "alpha", check_positive(self.alpha, "NStepTD: alpha"))
 
 
 class NStepTD(Estimator):
@@ -435,7 +427,7 @@ class TDLambdaConfig:
                 or not 0.0 <= self.lam <= 1.0:
             raise ValueError(f"TDLambda: lam must be in [0, 1], got {self.lam!r}")
         object.__setattr__(self, "lam", float(self.lam))
-        object.__setattr__(self, "alpha", _check_alpha(self.alpha, "TDLambda"))
+        object.__setattr__(self, "alpha", check_positive(self.alpha, "TDLambda: alpha"))
         if self.traces not in ("accumulating", "replacing"):
             raise ValueError(f"TDLambda: traces must be 'accumulating' or 'replacing', got {self.traces!r}")
         if not isinstance(self.online, bool):

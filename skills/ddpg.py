@@ -57,21 +57,14 @@ from gymnasium import spaces
 from torch import nn
 
 from options import checkpoint
-from options.protocol import (Budget, Callback, Learner, check_count, episode_stats, load_optimizer_state,
-                              optimizer_state)
+from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_positive, episode_stats,
+                              load_optimizer_state, optimizer_state)
 
 from .policies import mlp
 
 __all__ = ["DDPG", "DDPGConfig", "ReplayBuffer", "soft_update"]
 
 NOISES = ("normal", "ou")
-
-
-def _positive_real(value: Any, what: str, upper: float = math.inf) -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not 0.0 < value <= upper:
-        raise ValueError(f"{what} must be a real number in (0, {upper}], got {value!r}")
-    return float(value)
 
 
 @dataclass
@@ -91,24 +84,22 @@ class DDPGConfig:
     hidden: tuple[int, ...] = (400, 300)
 
     def __post_init__(self):
-        self.learning_rate = _positive_real(self.learning_rate, "learning_rate")
+        self.learning_rate = check_positive(self.learning_rate, "learning_rate")
         self.buffer_size = check_count(self.buffer_size, "buffer_size", optional=False)
         if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, (int, np.integer)) \
                 or self.learning_starts < 0:
             raise ValueError(f"learning_starts must be a non-negative integer, got {self.learning_starts!r}")
         self.learning_starts = int(self.learning_starts)
         self.batch_size = check_count(self.batch_size, "batch_size", optional=False)
-        self.tau = _positive_real(self.tau, "tau", 1.0)
-        self.gamma = _positive_real(self.gamma, "gamma", 1.0)
+        self.tau = check_positive(self.tau, "tau")
+        if self.tau > 1.0:
+            raise ValueError(f"tau must be a finite number in (0, 1], got {self.tau!r}")
+        self.gamma = check_gamma(self.gamma)
         if self.noise not in NOISES:
             raise ValueError(f"noise must be one of {NOISES}, got {self.noise!r}")
-        if isinstance(self.noise_sigma, (bool, np.bool_)) or \
-                not isinstance(self.noise_sigma, (int, float, np.integer, np.floating)) \
-                or not 0.0 <= self.noise_sigma < math.inf:
-            raise ValueError(f"noise_sigma must be a finite real number ≥ 0, got {self.noise_sigma!r}")
-        self.noise_sigma = float(self.noise_sigma)
-        self.ou_theta = _positive_real(self.ou_theta, "ou_theta")
-        self.ou_dt = _positive_real(self.ou_dt, "ou_dt")
+        self.noise_sigma = check_positive(self.noise_sigma, "noise_sigma", allow_zero=True)
+        self.ou_theta = check_positive(self.ou_theta, "ou_theta")
+        self.ou_dt = check_positive(self.ou_dt, "ou_dt")
         if isinstance(self.hidden, (str, bytes)) or not hasattr(self.hidden, "__len__") or len(self.hidden) < 1:
             raise ValueError(f"hidden must be a non-empty sequence of positive integers, got {self.hidden!r}")
         self.hidden = tuple(check_count(h, "hidden sizes", optional=False) for h in self.hidden)

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from options.protocol import check_count
+from options.protocol import check_count, check_positive
 
 
 def _real_array(value: Any, name: str) -> np.ndarray:
@@ -61,13 +61,6 @@ def check_transitions(states: Any, actions: Any, next_states: Any) -> tuple[np.n
         raise ValueError(f"states, actions and next_states must have the same number of rows, "
                          f"got {s.shape[0]}, {a.shape[0]}, {s2.shape[0]}")
     return s, a, s2
-
-
-def _non_negative(value: Any, name: str = "lam") -> float:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not 0.0 <= float(value) < np.inf:
-        raise ValueError(f"{name} must be a finite real number ≥ 0, got {value!r}")
-    return float(value)
 
 
 def _penalty(p: int, lam: float) -> np.ndarray:
@@ -142,7 +135,7 @@ class LinearGaussianModel(_Model):
     """``s' = A s + B a + c + ε`` by ridge regression with penalty ``lam`` (0: least squares); see the module."""
 
     def __init__(self, lam: float = 0.0):
-        self.lam = _non_negative(lam)
+        self.lam = check_positive(lam, "lam", allow_zero=True)
 
     def fit(self, states: Any, actions: Any, next_states: Any) -> LinearGaussianModel:
         """Fit ``A (ds, ds)``, ``B (ds, da)``, ``c (ds,)`` and the residual covariance ``cov (ds, ds)``."""
@@ -180,7 +173,7 @@ class LocallyWeightedModel(_Model):
         if h.ndim > 1 or np.any(h <= 0):
             raise ValueError(f"bandwidth must be a positive scalar or vector, got {bandwidth!r}")
         self.bandwidth = h
-        self.lam = _non_negative(lam)
+        self.lam = check_positive(lam, "lam", allow_zero=True)
 
     def fit(self, states: Any, actions: Any, next_states: Any) -> LocallyWeightedModel:
         """Store the transitions (the regressions happen at query time)."""
@@ -230,13 +223,10 @@ class GPModel(_Model):
 
     def __init__(self, noise: float | None = None, iterations: int = 50, min_noise: float = 1e-6,
                  jitter: float = 1e-10):
-        if noise is not None and (isinstance(noise, (bool, np.bool_)) or not isinstance(
-                noise, (int, float, np.integer, np.floating)) or not 0.0 < float(noise) < np.inf):
-            raise ValueError(f"noise must be None or a finite number > 0, got {noise!r}")
-        self.noise = None if noise is None else float(noise)
-        self.min_noise = _non_negative(min_noise, "min_noise")
+        self.noise = None if noise is None else check_positive(noise, "noise")
+        self.min_noise = check_positive(min_noise, "min_noise", allow_zero=True)
         self.iterations = check_count(iterations, "iterations", optional=False)
-        self.jitter = _non_negative(jitter, "jitter")
+        self.jitter = check_positive(jitter, "jitter", allow_zero=True)
         self._hyper: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
 
     @staticmethod

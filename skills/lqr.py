@@ -37,8 +37,14 @@ QP ``min_δu ½ δuᵀQ̃_uu δu + Q_uᵀδu`` with ``u_min ≤ ū + δu ≤ u_m
 (:func:`box_qp`), and the feedback rows of the clamped controls are zero,
 ``K_free = −Q̃_uu,ff⁻¹ Q̃_ux,f``.  The forward pass clamps too.
 
-**MPC** (:class:`MPC`): replan with iLQR from the observed state every ``replan_every`` steps,
-warm-started with the previous plan shifted in time, and act with its time-varying feedback law.
+**MPC** (:class:`MPC`): replan with iLQR from the observed state every ``replan_every`` steps and
+act with the plan's time-varying feedback law.  Each replan is warm-started with the previous plan
+shifted by the steps taken since it was made and padded with its last control; the first plan starts
+from zero controls or from the rollout of a given initial policy on the model.  The horizon is fixed,
+or, with a deadline, shrinks so that every plan ends at the same time ``T``
+(``max(T − t, min_horizon)`` steps at time ``t``): a terminal cost ``Q_f`` then prices the state at
+the deadline (Mayne, Rawlings, Rao & Scokaert 2000, "Constrained model predictive control:
+Stability and optimality").
 """
 
 from __future__ import annotations
@@ -49,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from options.protocol import check_count
+from options.protocol import check_count, check_positive
 
 
 def _matrix(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:
@@ -263,11 +269,11 @@ class ILQRConfig:
     def __post_init__(self) -> None:
         self.max_iter = check_count(self.max_iter, "max_iter", optional=False)
         for name in ("tol", "mu_min", "mu_max", "fd_eps"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not 0 < v < np.inf:
-                raise ValueError(f"{name} must be a finite number > 0, got {v!r}")
-        if not 0.0 <= self.mu_init < np.inf or not self.mu_factor > 1.0:
-            raise ValueError(f"mu_init must be ≥ 0 and mu_factor > 1, got {self.mu_init!r}, {self.mu_factor!r}")
+            setattr(self, name, check_positive(getattr(self, name), name))
+        self.mu_init = check_positive(self.mu_init, "mu_init", allow_zero=True)
+        self.mu_factor = check_positive(self.mu_factor, "mu_factor")
+        if self.mu_factor <= 1.0:
+            raise ValueError(f"mu_factor must be a finite number > 1, got {self.mu_factor!r}")
         if len(self.alphas) == 0 or not all(0 < a <= 1 for a in self.alphas):
             raise ValueError(f"alphas must be step sizes in (0, 1], got {self.alphas!r}")
         if self.derivatives not in ("fd", "autograd"):
@@ -434,35 +440,61 @@ def ilqr(dynamics: Callable, cost: QuadraticCost, x0: Any, U0: Any, u_min: Any =
 
 @dataclass
 class MPCConfig:
-    """Receding-horizon settings: plan ``horizon`` steps, replan every ``replan_every`` steps,
-    each plan by at most ``iterations`` iLQR iterations (warm-started); act with feedback if ``feedback``."""
+    """Receding-horizon settings of :class:`MPC`.
+
+    Plan ``horizon`` steps, replan every ``replan_every`` steps, each plan by at most ``iterations``
+    iLQR iterations; act with the plan's feedback gains if ``feedback``.  ``warm_start``: a replan
+    starts from the previous plan shifted by the steps taken since it was made, padded with its last
+    control (``False``: from the initial guess of the first plan, every time).  ``deadline``: every
+    plan ends at time ``horizon``, so the plan made at time ``t`` spans ``max(horizon − t, min_horizon)``
+    steps (``False``: always ``horizon``; ``min_horizon`` unused); then ``replan_every`` must be
+    ``≤ min_horizon``.
+    """
 
     horizon: int = 30
     replan_every: int = 1
     iterations: int = 20
     feedback: bool = True
+    warm_start: bool = True
+    deadline: bool = False
+    min_horizon: int = 1
 
     def __post_init__(self) -> None:
         self.horizon = check_count(self.horizon, "horizon", optional=False)
         self.replan_every = check_count(self.replan_every, "replan_every", optional=False)
         self.iterations = check_count(self.iterations, "iterations", optional=False)
+        self.min_horizon = check_count(self.min_horizon, "min_horizon", optional=False)
+        for name in ("feedback", "warm_start", "deadline"):
+            if not isinstance(getattr(self, name), bool):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         if self.replan_every > self.horizon:
             raise ValueError(f"replan_every must be ≤ horizon ({self.horizon}), got {self.replan_every}")
+        if self.min_horizon > self.horizon:
+            raise ValueError(f"min_horizon must be ≤ horizon ({self.horizon}), got {self.min_horizon}")
+        if self.deadline and self.replan_every > self.min_horizon:
+            raise ValueError(f"replan_every must be ≤ min_horizon ({self.min_horizon}) with a deadline, "
+                             f"got {self.replan_every}")
 
 
 class MPC:
     """A skill (``reset(obs)``, ``act(obs)``) that tracks ``cost`` by receding-horizon iLQR on ``dynamics``.
 
     Time ``t`` counts ``act`` calls since ``reset``; the plan made at time ``t`` minimises the cost
-    window ``cost.window(t, horizon)``.  Between replans the action is
-    ``clip(u_i + K_i(obs − x_i), u_min, u_max)`` along the plan (``K_i = 0`` without ``feedback``).
+    window ``cost.window(t, H_t)`` over :meth:`plan_horizon` ``H_t`` steps, from
+    :meth:`initial_controls`.  Between replans the action is ``clip(u_i + K_i(obs − x_i), u_min, u_max)``
+    along the plan (``K_i = 0`` without ``feedback``).  The first plan starts from zero controls, or,
+    given ``initial_policy(x, t) -> u (m,)``, from the controls of its clipped rollout on ``dynamics``
+    from the observed state.
     """
 
     def __init__(self, dynamics: Callable, cost: QuadraticCost, u_min: Any = None, u_max: Any = None,
-                 config: MPCConfig | None = None, ilqr_config: ILQRConfig | None = None):
+                 config: MPCConfig | None = None, ilqr_config: ILQRConfig | None = None,
+                 initial_policy: Callable[[np.ndarray, int], Any] | None = None):
         if not callable(dynamics):
             raise TypeError(f"dynamics must be callable, got {dynamics!r}")
-        self.dynamics, self.cost = dynamics, cost
+        if initial_policy is not None and not callable(initial_policy):
+            raise TypeError(f"initial_policy must be callable or None, got {initial_policy!r}")
+        self.dynamics, self.cost, self.initial_policy = dynamics, cost, initial_policy
         self.lo, self.hi = _limits(u_min, u_max, cost.m)
         self.config = MPCConfig() if config is None else config
         base = ILQRConfig() if ilqr_config is None else ilqr_config
@@ -470,19 +502,38 @@ class MPC:
         self.reset()
 
     def reset(self, obs: Any = None) -> None:
-        """Forget the plan (the next ``act`` plans from scratch, from zero controls) and restart time."""
+        """Forget the plan (the next ``act`` plans from the initial guess) and restart time."""
         self.t, self.age, self.plan = 0, 0, None
+
+    def plan_horizon(self) -> int:
+        """``H_t`` of a plan made now: ``horizon``, or ``max(horizon − t, min_horizon)`` with a deadline."""
+        cfg = self.config
+        return max(cfg.horizon - self.t, cfg.min_horizon) if cfg.deadline else cfg.horizon
+
+    def initial_controls(self, x: Any) -> np.ndarray:
+        """iLQR's initial controls ``(H_t, m)`` for a plan made now from state ``x``.
+
+        Warm start: the previous plan's controls from index ``age`` (the steps taken since it was
+        made) on, padded with its last control and cut to ``H_t`` rows.  Otherwise (first plan, or
+        ``warm_start = False``) zeros, or the rollout of ``initial_policy``, clipped to the limits.
+        """
+        H = self.plan_horizon()
+        if self.plan is None or not self.config.warm_start:
+            if self.initial_policy is None:
+                return np.clip(np.zeros((H, self.cost.m)), self.lo, self.hi)
+            x = _matrix(x, "x", (self.cost.n,))
+            return rollout(self.dynamics, x, self.initial_policy, H, self.lo, self.hi)[1]
+        U = self.plan.U
+        rest = U[self.age:]
+        return np.concatenate([rest, np.repeat(U[-1:], max(0, H - len(rest)), axis=0)])[:H]
 
     def act(self, obs: Any) -> np.ndarray:
         """The control for state ``obs`` at the current time; replans when the plan is ``replan_every`` old."""
         x = _matrix(obs, "obs", (self.cost.n,))
-        H = self.config.horizon
         if self.plan is None or self.age >= self.config.replan_every:
-            if self.plan is None:
-                U0 = np.clip(np.zeros((H, self.cost.m)), self.lo, self.hi)
-            else:
-                U0 = np.concatenate([self.plan.U[self.age:], np.repeat(self.plan.U[-1:], self.age, axis=0)])
-            self.plan = ilqr(self.dynamics, self.cost.window(self.t, H), x, U0, self.lo, self.hi, self.ilqr_config)
+            U0 = self.initial_controls(x)
+            self.plan = ilqr(self.dynamics, self.cost.window(self.t, len(U0)), x, U0, self.lo, self.hi,
+                             self.ilqr_config)
             self.age = 0
         i = self.age
         u = self.plan.U[i] + (self.plan.K[i] @ (x - self.plan.X[i]) if self.config.feedback else 0.0)

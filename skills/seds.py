@@ -64,18 +64,11 @@ from scipy.optimize import minimize
 from sklearn.mixture import GaussianMixture
 
 from options import checkpoint
-from options.protocol import check_count
+from options.protocol import check_count, check_positive
 
 from .base import Skill
 
 __all__ = ["SEDS"]
-
-
-def _positive(value: Any, name: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not (np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
-    return float(value)
 
 
 class SEDS(Skill):
@@ -101,14 +94,11 @@ class SEDS(Skill):
                  ridge: float = 1e-3, seed: int = 0) -> None:
         self.n_dims = check_count(n_dims, "n_dims", optional=False)
         self.n_components = check_count(n_components, "n_components", optional=False)
-        self.margin = _positive(margin, "margin")
-        self.action_scale = _positive(action_scale, "action_scale")
-        self.speed_gain = _positive(speed_gain, "speed_gain")
-        self.reg_covar = _positive(reg_covar, "reg_covar")
-        if isinstance(ridge, bool) or not isinstance(ridge, (int, float, np.integer, np.floating)) \
-                or not (np.isfinite(ridge) and ridge >= 0):
-            raise ValueError(f"ridge must be a non-negative finite number, got {ridge!r}")
-        self.ridge = float(ridge)
+        self.margin = check_positive(margin, "margin")
+        self.action_scale = check_positive(action_scale, "action_scale")
+        self.speed_gain = check_positive(speed_gain, "speed_gain")
+        self.reg_covar = check_positive(reg_covar, "reg_covar")
+        self.ridge = check_positive(ridge, "ridge", allow_zero=True)
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
         self.seed = int(seed)

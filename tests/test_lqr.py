@@ -199,6 +199,72 @@ def test_mpc_replanning_every_step_applies_the_first_gain_of_the_horizon_lqr():
             x = A @ x + B @ u
 
 
+def test_warm_and_cold_started_mpc_apply_the_same_unique_lq_control():
+    A, B, rng = random_system(7)
+    H = 15
+    cost = QuadraticCost(np.eye(4), 0.2 * np.eye(2), Q_f=5 * np.eye(4), x_ref=np.array([1.0, 0.0, 0.0, -1.0]))
+    first = lqr(A, B, cost, H)
+    F = rng.normal(size=(2, 4))
+    skills = [MPC(linear(A, B), cost, config=MPCConfig(horizon=H)),
+              MPC(linear(A, B), cost, config=MPCConfig(horizon=H, warm_start=False)),
+              MPC(linear(A, B), cost, config=MPCConfig(horizon=H, warm_start=False),
+                  initial_policy=lambda x, t: F @ x)]
+    x = rng.normal(size=4)
+    for t in range(10):
+        guesses = [mpc.initial_controls(x) for mpc in skills]
+        us = [mpc.act(x) for mpc in skills]
+        if t > 0:
+            assert np.abs(guesses[0]).min() > 0 and np.all(guesses[1] == 0.0)   # the guesses differ
+        for u in us:
+            assert np.allclose(u, first.control(x, 0), atol=1e-7)
+        x = A @ x + B @ us[0]
+
+
+def test_the_warm_start_is_the_previous_plan_shifted_and_padded_with_its_last_control():
+    A, B, rng = random_system(8)
+    cost = QuadraticCost(np.eye(4), 0.5 * np.eye(2), x_ref=np.ones(4))
+    calls = []
+    f = linear(A, B)
+
+    def dynamics(X, U):
+        calls.append(np.array(U))
+        return f(X, U)
+
+    for every in (1, 3):
+        mpc = MPC(dynamics, cost, config=MPCConfig(horizon=8, replan_every=every, iterations=2))
+        x = rng.normal(size=4)
+        for _ in range(every):
+            x = A @ x + B @ mpc.act(x)
+        plan = mpc.plan
+        want = np.concatenate([plan.U[every:], np.repeat(plan.U[-1:], every, axis=0)])
+        assert np.array_equal(mpc.initial_controls(x), want)
+        calls.clear()
+        mpc.act(x)
+        assert mpc.plan is not plan
+        assert np.array_equal(np.concatenate(calls[:8]), want)                # iLQR's first rollout
+
+
+def test_a_deadline_shrinks_the_horizon_and_applies_the_finite_horizon_lqr_law():
+    A, B, rng = random_system(9)
+    T, floor = 12, 3
+    cost = QuadraticCost(np.eye(4), 0.3 * np.eye(2), Q_f=10 * np.eye(4), x_ref=np.array([0.5, -0.5, 0.0, 1.0]))
+    to_deadline, tail = lqr(A, B, cost, T), lqr(A, B, cost, floor)
+    mpc = MPC(linear(A, B), cost, config=MPCConfig(horizon=T, deadline=True, min_horizon=floor))
+    x = rng.normal(size=4)
+    for t in range(T + 3):
+        assert mpc.plan_horizon() == max(T - t, floor)
+        u = mpc.act(x)
+        want = to_deadline.control(x, t) if T - t >= floor else tail.control(x, 0)
+        assert np.allclose(u, want, atol=1e-7)
+        x = A @ x + B @ u
+    mpc = MPC(linear(A, B), cost, config=MPCConfig(horizon=10, replan_every=3, deadline=True, min_horizon=4))
+    lengths = []
+    for _ in range(13):
+        mpc.act(x)
+        lengths.append(len(mpc.plan.U))
+    assert lengths == [10] * 3 + [7] * 3 + [4] * 3 + [4] * 3 + [4]
+
+
 def test_mpc_on_a_model_learned_from_one_random_episode_solves_the_particle():
     rng = np.random.default_rng(0)
     s, S, U, S2 = np.zeros((1, 4)), [], [], []
@@ -254,6 +320,22 @@ def test_bad_input_raises_naming_the_parameter():
         ILQRConfig(alphas=(1.0, 2.0))
     with pytest.raises(ValueError, match="replan_every must be ≤ horizon"):
         MPCConfig(horizon=5, replan_every=6)
+    with pytest.raises(ValueError, match="min_horizon must be ≤ horizon"):
+        MPCConfig(horizon=5, min_horizon=6)
+    with pytest.raises(ValueError, match=r"replan_every must be ≤ min_horizon \(3\) with a deadline, got 4"):
+        MPCConfig(horizon=10, replan_every=4, deadline=True, min_horizon=3)
+    with pytest.raises(TypeError, match="warm_start must be a bool, got 1"):
+        MPCConfig(warm_start=1)
+    with pytest.raises(TypeError, match="initial_policy must be callable or None"):
+        MPC(f, cost, initial_policy=3)
+    for field, value, match in (("tol", 0, "tol must be a finite number > 0, got 0"),
+                                ("fd_eps", True, "fd_eps must be a finite number > 0, got True"),
+                                ("mu_max", np.inf, "mu_max must be a finite number > 0, got inf"),
+                                ("mu_init", -1.0, "mu_init must be a finite number ≥ 0, got -1.0"),
+                                ("mu_factor", 1.0, "mu_factor must be a finite number > 1, got 1.0"),
+                                ("mu_factor", "2", "mu_factor must be a finite number > 0, got '2'")):
+        with pytest.raises(ValueError, match=match):
+            ILQRConfig(**{field: value})
     with pytest.raises(TypeError, match="dynamics must be callable"):
         MPC(None, cost)
     with pytest.raises(ValueError, match=r"obs must have shape \(2,\)"):

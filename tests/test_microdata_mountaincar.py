@@ -79,6 +79,18 @@ def test_the_model_rejects_data_that_cannot_identify_it_and_bad_queries():
         M.mountaincar_features(np.zeros((3, 2)), np.array([["a"], ["b"], ["c"]]))
 
 
+def test_the_first_plan_starts_from_the_energy_pumping_rollout():
+    skill = M.deadline_mpc(M.true_step)
+    x = np.array([-0.5, 0.0])
+    U0 = skill.initial_controls(x)
+    assert U0.shape == (150, 1) and np.all(np.abs(U0) == 1.0) and U0[0, 0] == 1.0
+    states = [x]
+    for u in U0[:-1]:
+        states.append(M.true_step(states[-1][None], u[None])[0])
+    assert np.array_equal(U0[:, 0], np.where(np.array(states)[:, 1] >= 0, 1.0, -1.0))
+    assert M.energy_pumping(np.array([0.1, -0.01]), 0).tolist() == [-1.0]
+
+
 def test_stopping_rule():
     assert M.episodes_until_solved([-33.0, 89.9, 90.0, 90.5, 99.0]) == 4
     assert M.episodes_until_solved([95.0]) == 1
@@ -106,15 +118,17 @@ def test_the_loop_solves_in_two_episodes_and_stops_there():
 
 def test_deadline_mpc_on_the_true_model_reaches_the_flag_cheaply():
     env = gym.make(M.ENV_ID)
-    skill = M.DeadlineMPC(M.true_step)
+    skill = M.deadline_mpc(M.true_step)
     ret, steps = M.run_episode(skill.act, env, seed=5)
     assert ret > 90 and steps < 999
+    assert skill.config.deadline and skill.config.min_horizon == 30 and skill.config.replan_every == 10
     assert M.deadline_cost(M.MountainCarConfig()).total(np.array([[0.0, 0.0], [0.5, 0.1]]), np.array([[2.0]])) == 4.0
 
 
 @pytest.mark.parametrize("kwargs, match", [
     ({"max_episodes": 0}, "max_episodes"), ({"horizon": 2.5}, "horizon"),
     ({"horizon": 20, "min_horizon": 30}, "min_horizon"), ({"replan_every": True}, "replan_every"),
+    ({"replan_every": 40}, r"replan_every must be ≤ min_horizon \(30\), got 40"),
     ({"target": 0.7}, "target"), ({"target": "0.5"}, "target"), ({"terminal_weight": -1.0}, "terminal_weight"),
     ({"action_weight": np.nan}, "action_weight"), ({"iterations": -3}, "iterations")])
 def test_bad_config_raises_naming_the_parameter(kwargs, match):
@@ -129,7 +143,9 @@ def test_bad_arguments_raise():
     with pytest.raises(TypeError, match="config"):
         M.mountaincar_model_based(1, config={"max_episodes": 2})
     with pytest.raises(TypeError, match="dynamics"):
-        M.DeadlineMPC("not callable")
+        M.deadline_mpc("not callable")
+    with pytest.raises(TypeError, match="config"):
+        M.deadline_mpc(M.true_step, {"horizon": 150})
 
 
 def test_a_seed_reproduces_the_run_in_a_new_process():

@@ -10,8 +10,8 @@ robot control"; Sutton & Barto 2018, "Reinforcement Learning: An Introduction", 
 
 1. the first episode applies independent uniform actions in [−1, 1] (seeded);
 2. :class:`FeatureLinearModel` is fitted by least squares on every transition so far;
-3. shrinking-horizon iLQR-MPC (:class:`DeadlineMPC`) on the model drives the real car for the
-   next episode; stop at the first episode whose return is > 90 (:func:`episodes_until_solved`),
+3. shrinking-horizon iLQR-MPC (:func:`deadline_mpc`, a :class:`skills.lqr.MPC` with a deadline) on
+   the model drives the real car for the next episode; stop at the first episode whose return is > 90 (:func:`episodes_until_solved`),
    else go to 2.
 
 The count is the number of real episodes until and including that one, the random one too.
@@ -27,7 +27,8 @@ limits and are applied to the prediction, not learnt.
 **The planner.**  The cost is terminal only, ``J = Σ_t u_t² + 100 (x_T − 0.5)²``
 (:func:`deadline_cost`): a stage cost pulling ``x`` toward the flag would penalise the back-swing
 that the car needs.  The first plan has horizon ``T = 150``; each replan (every 10 steps) keeps
-the same deadline, horizon ``max(T − t, 30)``, warm-started with the rest of the previous plan.
+the same deadline, horizon ``max(T − t, 30)``, warm-started with the rest of the previous plan
+(padded with its last control).
 The very first initial guess is the energy-pumping rollout ``u = sign v`` (``+1`` at ``v = 0``) on
 the model, from which iLQR (control limits ±1) trims the action cost.
 """
@@ -43,7 +44,7 @@ import numpy as np
 
 from options.option import check_count, check_positive
 from skills.dynamics import TransitionBuffer, check_rows, check_transitions
-from skills.lqr import ILQRConfig, QuadraticCost, ilqr, rollout
+from skills.lqr import MPC, MPCConfig, QuadraticCost
 
 from ..commands import check_seed_value
 
@@ -128,6 +129,8 @@ class MountainCarConfig:
             setattr(self, name, check_count(getattr(self, name), name, optional=False))
         if self.min_horizon > self.horizon:
             raise ValueError(f"min_horizon must be ≤ horizon ({self.horizon}), got {self.min_horizon}")
+        if self.replan_every > self.min_horizon:
+            raise ValueError(f"replan_every must be ≤ min_horizon ({self.min_horizon}), got {self.replan_every}")
         if isinstance(self.target, bool) or not isinstance(self.target, (int, float, np.integer, np.floating)) \
                 or not MIN_POSITION < float(self.target) <= MAX_POSITION:
             raise ValueError(f"target must be a position in (−1.2, 0.6], got {self.target!r}")
@@ -142,43 +145,21 @@ def deadline_cost(config: MountainCarConfig) -> QuadraticCost:
                          Q_f=np.diag([config.terminal_weight, 0.0]), x_ref=np.array([config.target, 0.0]))
 
 
-class DeadlineMPC:
-    """Shrinking-horizon iLQR-MPC (see the module): a skill with ``reset(obs)`` and ``act(obs) -> (1,)``."""
+def energy_pumping(state: np.ndarray, t: int) -> np.ndarray:
+    """``u = sign v`` (``+1`` at ``v = 0``) for ``state = (x, v)``: the first plan's initial guess."""
+    return np.array([1.0 if state[1] >= 0 else -1.0])
 
-    def __init__(self, dynamics: Callable[[np.ndarray, np.ndarray], np.ndarray],
-                 config: MountainCarConfig | None = None):
-        if not callable(dynamics):
-            raise TypeError(f"dynamics must be callable, got {dynamics!r}")
-        self.dynamics, self.config = dynamics, config or MountainCarConfig()
-        self.cost = deadline_cost(self.config)
-        self.ilqr_config = ILQRConfig(max_iter=self.config.iterations)
-        self.reset()
 
-    def reset(self, obs: Any = None) -> None:
-        """Restart the clock and forget the plan."""
-        self.t, self.age, self.plan, self.rest = 0, 0, None, None
-
-    def _initial_controls(self, x: np.ndarray, horizon: int) -> np.ndarray:
-        if self.rest is None:
-            return rollout(self.dynamics, x, lambda s, t: np.array([1.0 if s[1] >= 0 else -1.0]), horizon)[1]
-        rest = self.rest if len(self.rest) else np.zeros((1, 1))
-        return np.concatenate([rest, np.repeat(rest[-1:], max(0, horizon - len(rest)), axis=0)])[:horizon]
-
-    def act(self, obs: Any) -> np.ndarray:
-        """The control for ``obs = (x, v)``; replans every ``replan_every`` steps with the deadline kept."""
-        x = np.asarray(obs, dtype=float).reshape(2)
-        cfg = self.config
-        if self.plan is None or self.age >= cfg.replan_every:
-            horizon = max(cfg.horizon - self.t, cfg.min_horizon)
-            self.plan = ilqr(self.dynamics, self.cost, x, self._initial_controls(x, horizon), -1.0, 1.0,
-                             self.ilqr_config)
-            self.age = 0
-        i = self.age
-        u = np.clip(self.plan.U[i] + self.plan.K[i] @ (x - self.plan.X[i]), -1.0, 1.0)
-        self.rest = self.plan.U[i + 1:]
-        self.t += 1
-        self.age += 1
-        return u
+def deadline_mpc(dynamics: Callable[[np.ndarray, np.ndarray], np.ndarray],
+                 config: MountainCarConfig | None = None) -> MPC:
+    """Shrinking-horizon iLQR-MPC (see the module) on ``dynamics``, controls in ±1: a skill with
+    ``reset(obs)`` and ``act(obs) -> (1,)``; the first plan starts from :func:`energy_pumping`'s rollout."""
+    cfg = config or MountainCarConfig()
+    if not isinstance(cfg, MountainCarConfig):
+        raise TypeError(f"config must be a MountainCarConfig, got {cfg!r}")
+    mpc = MPCConfig(horizon=cfg.horizon, replan_every=cfg.replan_every, iterations=cfg.iterations,
+                    deadline=True, min_horizon=cfg.min_horizon)
+    return MPC(dynamics, deadline_cost(cfg), -1.0, 1.0, mpc, initial_policy=energy_pumping)
 
 
 def episodes_until_solved(returns: Sequence[float], threshold: float = SOLVED_RETURN) -> int | None:
@@ -229,8 +210,7 @@ def mountaincar_model_based(seed: int = 0, config: MountainCarConfig | None = No
         if episode == 0:
             act: Callable = lambda obs: rng.uniform(-1.0, 1.0, 1)  # noqa: E731
         else:
-            skill = DeadlineMPC(model.fit(*buffer.arrays()), cfg)
-            act = skill.act
+            act = deadline_mpc(model.fit(*buffer.arrays()), cfg).act
         ret, steps = run_episode(act, env, seed if episode == 0 else None, buffer)
         returns.append(ret)
         lengths.append(steps)
