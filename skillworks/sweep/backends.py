@@ -2,7 +2,10 @@
 
 ``local`` (default) keeps ``workers`` forked processes, each fed one run at a time, so a
 worker that dies is charged to the run it was running and replaced; ``ray`` submits each
-run as a one-CPU Ray task, against ``ray.init()`` on this machine or an existing cluster.
+run as a one-CPU Ray task, against ``ray.init()`` on this machine or an existing cluster,
+and lets Ray re-run a task whose worker process or node died (at most
+:data:`RAY_MAX_RETRIES` times) while an exception raised by the run itself is never
+retried by Ray: it comes back as the runner's failed attempt, as with ``local``.
 Both have ``submit(task)``, ``wait() -> replies``, ``pending`` and ``close(abort)``.
 """
 
@@ -17,7 +20,13 @@ from typing import Any
 from .spec import SweepConfigError
 from .tasks import Task, execute, worker_init
 
-__all__ = ["LocalBackend", "RayBackend"]
+__all__ = ["RAY_MAX_RETRIES", "LocalBackend", "RayBackend"]
+
+RAY_MAX_RETRIES = 3
+"""Times Ray re-runs a task whose worker died (system failure: killed worker, lost node) before
+the runner is told the attempt failed: Ray's ``max_retries`` task option (Ray documentation,
+"Task Fault Tolerance", docs.ray.io/en/latest/ray-core/fault_tolerance/tasks.html)."""
+
 
 def _preimport() -> None:
     """Import the plotting stack (the runner needs it for the summary) and TensorBoard's writer
@@ -134,14 +143,26 @@ class LocalBackend:
 
 
 class RayBackend:
-    """Ray tasks (one CPU each) against ``ray.init()`` locally or an existing cluster ``address``."""
+    """Ray tasks (one CPU each) against ``ray.init()`` locally or an existing cluster ``address``.
 
-    def __init__(self, workers: int | None, address: str | None):
+    A task whose worker process dies (SIGKILL, out of memory, lost node) is re-run by Ray up
+    to ``max_retries`` times (``max_retries`` task option); an exception of the run never
+    reaches Ray (:func:`~skillworks.sweep.tasks.execute` returns it as a failed reply) and
+    ``retry_exceptions=False`` keeps Ray from re-running anything else that raises. Each
+    submitted run is one object reference and yields one reply, however often Ray re-ran it,
+    and a re-run that finds the run folder already in place leaves it alone
+    (:func:`~skillworks.sweep.tasks.execute`): a re-run never adds a second row.
+    """
+
+    def __init__(self, workers: int | None, address: str | None, max_retries: int = RAY_MAX_RETRIES):
+        if not isinstance(max_retries, int) or isinstance(max_retries, bool) or max_retries < 0:
+            raise ValueError(f"max_retries must be an int ≥ 0, got {max_retries!r}")
         try:
             import ray
         except ImportError:
             raise SweepConfigError("--backend ray needs Ray: pip install 'skillworks[ray]'") from None
         self._ray = ray
+        self.max_retries = max_retries
         self._owns = not ray.is_initialized()
         if self._owns:
             root = str(Path(__file__).resolve().parents[2])
@@ -152,7 +173,7 @@ class RayBackend:
             elif workers:
                 kwargs["num_cpus"] = workers
             ray.init(log_to_driver=False, configure_logging=False, **kwargs)
-        self._remote = ray.remote(num_cpus=1, max_retries=0)(execute)
+        self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(execute)
         self._refs: dict[Any, Task] = {}
 
     def submit(self, task: Task) -> None:
@@ -165,9 +186,10 @@ class RayBackend:
             task = self._refs.pop(ref)
             try:
                 out.append(self._ray.get(ref))
-            except Exception as e:  # worker crashed or node lost
+            except Exception as e:  # worker died more than max_retries times, or the task could not run
                 out.append({"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
-                            "error": f"ray task failed: {type(e).__name__}: {e}", "traceback": ""})
+                            "error": f"ray task failed (a dead worker's task is re-run at most "
+                                     f"{self.max_retries} times): {type(e).__name__}: {e}", "traceback": ""})
         return out
 
     @property

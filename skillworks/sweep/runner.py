@@ -83,6 +83,7 @@ class Sweep:
         overhead = []
         if todo:
             self._loop(todo, results, failures, previous, failed, done, overhead)
+            self._drop_partials()  # an attempt whose worker died mid-run leaves its partial folder
         summary = summarize(self.out)
         return {"finished": len(done), "total": len(self.configs), "failed": sorted(failed),
                 "errors": failed, "summary": summary, "timings": overhead}

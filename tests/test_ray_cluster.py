@@ -1,0 +1,352 @@
+"""The Ray sweep backend on a real Ray cluster: a head node started by ``ray start``, sweeps run
+through ``python -m skillworks.sweep --backend ray --ray-address 127.0.0.1:<port>``.
+
+A worker SIGKILLed in the middle of a run is re-run by Ray (``max_retries``), so every
+(variant, seed) has exactly one row, with the numbers of the local backend; an exception of
+the run is not re-run by Ray and becomes a failed attempt in ``failures.csv``.  The head is
+started with ``--block`` as the leader of a new session, which holds every process of the
+cluster (GCS, raylet, agents, and the workers, each in a process group of its own): teardown
+sends ``SIGTERM`` to the leader, then ``SIGKILL`` to each process of the session still there,
+and checks with ``ps`` that none is left.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from skillworks.runs import CsvLog
+
+ROOT = Path(__file__).resolve().parent.parent
+SOCKET_PATH_MAX = 107          # sun_path of a Unix socket (Linux: 108 bytes with the NUL)
+SESSION_SOCKET_CHARS = 64      # "/session_<date>_<time>_<µs>_<pid>/sockets/plasma_store" under --temp-dir
+
+
+def ray_importable() -> bool:
+    try:
+        import ray  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+requires_ray = pytest.mark.skipif(not ray_importable(), reason="ray is not importable (pip install 'skillworks[ray]')")
+
+
+# --------------------------------------------------------------------------- the swept example
+
+@dataclass
+class SlowConfig:
+    seed: int = 0
+    steps: int = 5
+    delay: float = 0.3         # seconds per step: a run lasts steps × delay, long enough to be killed
+    scale: float = 1.0
+    fail: bool = False         # raise after the steps (an application error)
+    calls: str = ""            # folder where each call leaves a file naming its seed, scale and pid
+
+
+def run(config: SlowConfig, run_dir=None) -> dict:
+    """A seeded Gaussian walk, ``x_t = scale · z_t`` with ``z_t ~ N(0, 1)`` from ``default_rng(seed)``."""
+    if config.calls:
+        name = f"seed{config.seed}_scale{config.scale}_pid{os.getpid()}_{uuid.uuid4().hex[:8]}"
+        (Path(config.calls) / name).write_text("")
+    rng = np.random.default_rng(config.seed)
+    values = []
+    for _ in range(config.steps):
+        values.append(float(config.scale * rng.normal()))
+        time.sleep(config.delay)
+    if config.fail:
+        raise RuntimeError(f"application error at seed {config.seed}")
+    return {"final": values[-1], "mean": float(np.mean(values)), "walk": values}
+
+
+def calls(folder: Path) -> list[tuple[int, float, int, float]]:
+    """(seed, scale, pid, age in seconds) of every call of :func:`run` that left a file in ``folder``."""
+    out = []
+    for path in folder.iterdir():
+        seed, scale, pid, _ = path.name.split("_")
+        out.append((int(seed[4:]), float(scale[5:]), int(pid[3:]), time.time() - path.stat().st_mtime))
+    return out
+
+
+# --------------------------------------------------------------------------- the cluster
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def processes() -> list[tuple[int, int, str]]:
+    """(pid, session id, command line) of every process, from ``ps``."""
+    lines = subprocess.run(["ps", "-eo", "pid=,sid=,args="], capture_output=True, text=True, check=True).stdout
+    out = []
+    for line in lines.splitlines():
+        pid, sid, *args = line.split(None, 2)
+        out.append((int(pid), int(sid), args[0] if args else ""))
+    return out
+
+
+def cluster_processes(session: int, temp_dir: Path) -> list[tuple[int, str]]:
+    """(pid, command line) of the processes in ``session`` or naming ``temp_dir``."""
+    return [(pid, args) for pid, sid, args in processes() if sid == session or str(temp_dir) in args]
+
+
+@dataclass
+class Cluster:
+    address: str
+    session: int               # session of the head's ``ray start --block``: every process of the cluster
+
+
+def start_head(temp_dir: Path) -> tuple[subprocess.Popen, str]:
+    """``ray start --head --block`` on a free port, as the leader of a new session."""
+    ray_cli = shutil.which("ray", path=str(Path(sys.executable).parent)) or shutil.which("ray")
+    if ray_cli is None:
+        pytest.skip("the ray command is not on PATH")
+    port = free_port()
+    command = [ray_cli, "start", "--head", "--block", "--node-ip-address", "127.0.0.1", "--port", str(port),
+               "--ray-client-server-port", str(free_port()), "--num-cpus", "2", "--disable-usage-stats",
+               "--include-dashboard", "false", "--include-log-monitor", "false",
+               "--object-store-memory", str(100 * 2**20), "--temp-dir", str(temp_dir)]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+    log = open(temp_dir / "ray-start.log", "wb")
+    head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
+    log.close()
+    return head, f"127.0.0.1:{port}"
+
+
+def wait_ready(head: subprocess.Popen, temp_dir: Path, timeout: float = 60.0) -> None:
+    deadline = time.monotonic() + timeout
+    log = temp_dir / "ray-start.log"
+    while time.monotonic() < deadline:
+        text = log.read_text(errors="replace")
+        if "Ray runtime started" in text:
+            return
+        if head.poll() is not None:
+            raise RuntimeError(f"ray start exited with {head.returncode}:\n{text[-3000:]}")
+        time.sleep(0.2)
+    raise RuntimeError(f"ray start not ready after {timeout} s:\n{log.read_text(errors='replace')[-3000:]}")
+
+
+def stop_head(head: subprocess.Popen) -> None:
+    """SIGTERM to ``ray start --block`` (it stops what it started), then SIGKILL to each process of its session left."""
+    if head.poll() is None:
+        head.send_signal(signal.SIGTERM)
+        try:
+            head.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            pass
+    deadline = time.monotonic() + 10
+    while any(sid == head.pid for _, sid, _ in processes()) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    for pid, sid, _ in processes():
+        if sid == head.pid:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+    head.wait()
+
+
+@pytest.fixture(scope="module")
+def cluster(tmp_path_factory):
+    base = tmp_path_factory.mktemp("ray")
+    own_temp = len(str(base)) + SESSION_SOCKET_CHARS > SOCKET_PATH_MAX
+    temp_dir = Path(tempfile.mkdtemp(prefix="swray-")) if own_temp else base
+    head, address = start_head(temp_dir)
+    try:
+        wait_ready(head, temp_dir)
+        yield Cluster(address, head.pid)
+    finally:
+        stop_head(head)
+        left = cluster_processes(head.pid, temp_dir)
+        deadline = time.monotonic() + 5
+        while left and time.monotonic() < deadline:   # SIGKILLed processes are reaped by their new parent
+            time.sleep(0.2)
+            left = cluster_processes(head.pid, temp_dir)
+        if own_temp:
+            shutil.rmtree(temp_dir, ignore_errors=True)
+        assert not left, f"processes of the Ray cluster left after teardown: {left}"
+
+
+# --------------------------------------------------------------------------- the sweeps
+
+GOOD = {"narrow": 0.5, "wide": 2.0}   # variant → scale: runs of 1.5 s; "broken" (scale -1) raises at once
+SEEDS = range(3)
+
+
+def write_spec(folder: Path, calls_dir: Path) -> Path:
+    data = {"example": "tests.test_ray_cluster:run", "seeds": len(SEEDS), "retries": 0,
+            "base": {"steps": 5, "delay": 0.3, "calls": str(calls_dir)},
+            "variants": {**{name: {"scale": scale} for name, scale in GOOD.items()},
+                         "broken": {"scale": -1.0, "fail": True, "steps": 1, "delay": 0.0}}}
+    folder.mkdir(parents=True)
+    calls_dir.mkdir()
+    path = folder / "sweep.json"
+    path.write_text(json.dumps(data))
+    return path
+
+
+def start_sweep(spec: Path, out: Path, *extra: str) -> subprocess.Popen:
+    """``python -m skillworks.sweep`` (the command line ``skillworks ablate FILE`` also runs) as a subprocess."""
+    path = os.pathsep.join([str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
+    env = {**os.environ, "PYTHONPATH": path, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
+           "RAY_USAGE_STATS_ENABLED": "0"}
+    return subprocess.Popen([sys.executable, "-m", "skillworks.sweep", str(spec), "--out", str(out), "--quiet",
+                             "--no-tensorboard", *extra],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def session_of(pid: int) -> int | None:
+    try:
+        return os.getsid(pid)
+    except ProcessLookupError:
+        return None
+
+
+def kill_a_running_worker(calls_dir: Path, session: int, driver: subprocess.Popen) -> tuple[int, float, int] | None:
+    """SIGKILL a worker of the cluster 0.3 s into one of its 1.5 s runs: (seed, scale, pid) of that run."""
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and driver.poll() is None:
+        for seed, scale, pid, age in calls(calls_dir):   # a run started < 0.5 s ago on a live worker
+            if scale in GOOD.values() and age < 0.5 and session_of(pid) == session:
+                time.sleep(0.3)
+                os.kill(pid, signal.SIGKILL)
+                return seed, scale, pid
+        time.sleep(0.05)
+    return None
+
+
+@dataclass
+class Sweeps:
+    """The same sweep run by the local backend and by the Ray backend with one worker killed."""
+
+    local: Path
+    ray: Path
+    ray_calls: Path
+    killed: tuple[int, float, int] | None
+    outputs: dict[str, tuple[int, str, str]]          # backend → (exit status, stdout, stderr)
+
+
+@pytest.fixture(scope="module")
+def sweeps(cluster, tmp_path_factory) -> Sweeps:
+    base = tmp_path_factory.mktemp("sweeps")
+    local = start_sweep(write_spec(base / "local-spec", base / "local-calls"), base / "local", "--workers", "2")
+    ray_spec = write_spec(base / "ray-spec", base / "ray-calls")
+    driver = start_sweep(ray_spec, base / "ray", "--backend", "ray", "--ray-address", cluster.address)
+    outputs = {}
+    try:
+        killed = kill_a_running_worker(base / "ray-calls", cluster.session, driver)
+        for name, process in (("local", local), ("ray", driver)):
+            stdout, stderr = process.communicate(timeout=120)
+            outputs[name] = (process.returncode, stdout, stderr)
+    finally:
+        for process in (local, driver):
+            if process.poll() is None:
+                process.kill()
+                process.wait()
+    return Sweeps(base / "local", base / "ray", base / "ray-calls", killed, outputs)
+
+
+def rows_by_key(out: Path) -> dict[tuple[str, int], dict]:
+    """Rows of ``results.csv`` by (variant, seed), without timing and attempt columns; fails on a duplicate."""
+    keyed = {}
+    for r in CsvLog(out / "results.csv").rows():
+        key = (str(r["variant"]), int(r["seed"]))
+        assert key not in keyed, f"duplicate row for {key}"
+        keyed[key] = {k: v for k, v in r.items() if k not in ("seconds", "attempts")}
+    return keyed
+
+
+def walks(out: Path) -> dict[tuple[str, int], list[float]]:
+    return {(p.parent.parent.name, int(p.parent.name[5:])): json.loads(p.read_text())["curves"]["walk"]
+            for p in sorted((out / "runs").glob("*/seed_*/result.json"))}
+
+
+def failures(out: Path) -> list[tuple[str, int, int, str]]:
+    return sorted((str(r["variant"]), int(r["seed"]), int(r["attempt"]), r["error"])
+                  for r in CsvLog(out / "failures.csv").rows())
+
+
+# --------------------------------------------------------------------------- tests
+
+@pytest.mark.slow
+@requires_ray
+def test_every_run_has_one_row_equal_to_the_local_backend_despite_a_killed_worker(sweeps):
+    assert sweeps.killed is not None, "no Ray worker of the cluster was seen running a task"
+    assert session_of(sweeps.killed[2]) is None, "the SIGKILLed worker is still alive"
+    for name, (code, stdout, stderr) in sweeps.outputs.items():
+        assert code == 1, f"{name}: {stderr[-3000:]}"                      # the broken variant fails
+        assert "6/9 runs" in stdout, f"{name}: {stdout[-2000:]}"
+    expected = rows_by_key(sweeps.local)
+    assert set(expected) == {(v, s) for v in GOOD for s in SEEDS}
+    assert rows_by_key(sweeps.ray) == expected
+    assert walks(sweeps.ray) == walks(sweeps.local)
+    rng = np.random.default_rng(2)                  # independent truth: one walk from its definition
+    assert walks(sweeps.ray)[("wide", 2)] == [2.0 * rng.normal() for _ in range(5)]
+    # Ray's re-run is inside the one task the runner submitted: one attempt, no failure row for it
+    assert {int(r["attempts"]) for r in CsvLog(sweeps.ray / "results.csv").rows()} == {1}
+    assert "6 of 9 runs finished" in (sweeps.ray / "summary.md").read_text()
+
+
+@pytest.mark.slow
+@requires_ray
+def test_the_killed_run_is_rerun_once_by_ray_and_no_other_run_is(sweeps):
+    assert sweeps.killed is not None, "no Ray worker of the cluster was seen running a task"
+    seen = [(seed, scale) for seed, scale, _, _ in calls(sweeps.ray_calls)]
+    every = [(s, c) for s in SEEDS for c in (*GOOD.values(), -1.0)]
+    assert {key: seen.count(key) for key in every} == {key: 2 if key == sweeps.killed[:2] else 1 for key in every}
+    assert len(seen) == len(every) + 1
+
+
+@pytest.mark.slow
+@requires_ray
+def test_an_application_error_is_not_rerun_by_ray_and_becomes_a_failure_row(sweeps):
+    rows = failures(sweeps.ray)
+    assert [(v, s, a) for v, s, a, _ in rows] == [("broken", s, 1) for s in SEEDS]
+    assert all("RuntimeError: application error at seed" in error for *_, error in rows)
+    assert rows == failures(sweeps.local)
+    assert "FAILED broken seed 0" in sweeps.outputs["ray"][2]
+
+
+def test_rerun_of_a_finished_task_keeps_the_folder_and_returns_the_same_record(tmp_path):
+    # Ray re-runs a task whose worker died after the run folder was renamed into place but before
+    # the reply reached the driver: the re-run must leave that folder alone and reply the same numbers
+    from skillworks.sweep.tasks import Task, execute
+
+    calls_dir = tmp_path / "calls"
+    calls_dir.mkdir()
+    (tmp_path / "sweep_id").write_text(json.dumps({"id": "abc"}))
+    fields = {"seed": 4, "steps": 3, "delay": 0.0, "scale": 3.0, "calls": str(calls_dir)}
+    task = Task("tests.test_ray_cluster:run", "v", 4, fields, str(tmp_path), "abc", 1, False)
+    first = execute(task)
+    final = tmp_path / "runs" / "v" / "seed_4"
+    before = (final / "result.json").read_text()
+    again = execute(task)
+    assert first["ok"] and again["ok"] and again["files"] is None
+    assert again["record"]["scalars"] == first["record"]["scalars"] == json.loads(before)["scalars"]
+    rng = np.random.default_rng(4)
+    assert first["record"]["curves"]["walk"] == [3.0 * rng.normal() for _ in range(3)]
+    assert (final / "result.json").read_text() == before
+    assert sorted(p.name for p in final.parent.iterdir()) == ["seed_4"]       # no partial folder left
+    assert len(calls(calls_dir)) == 2
+
+
+def test_ray_backend_rejects_a_negative_retry_count():
+    from skillworks.sweep.backends import RayBackend
+
+    with pytest.raises(ValueError, match="max_retries must be an int ≥ 0, got -1"):
+        RayBackend(None, None, max_retries=-1)
