@@ -1,8 +1,9 @@
 """Tabular option-critic on the four-rooms transfer task (Bacon, Harb & Precup 2017).
 
 Per seed: uniform non-goal starts, goal G1 (east doorway) for 1000 episodes, then
-a random cell of the lower-right room for 1000 more; γ = 0.99, slip replaces the
-intended move (2/3 intended, 1/9 each other move).  Reported, averaged over seeds:
+a random cell of the lower-right room for 1000 more; γ = 0.99.  The ``oc*`` figures
+without a rule in their name use Sutton, Precup & Singh's moves (``sutton1999``: slip
+replaces the intended move, 2/3 intended, 1/9 each other move).  Reported, averaged over seeds:
 
 * episodes/s of the learner (all 2000 episodes, 4 options), against the ≈ 27
   episodes/s recorded for the published reference code on this kind of machine
@@ -20,6 +21,18 @@ code's recorded steps over *its own* floors (its dynamics slip after the move:
 floors 8.4 and 9.5); its recorded steps are the 0-based index of the last step,
 so one step is added to each before dividing.
 
+With the paper's moves (``bacon2017``: a failed move, probability 1/3, goes to a uniformly
+drawn empty adjacent cell; floor 12.06 for G1), the library's defaults, 4 options:
+
+* ``oc4_bacon2017_steps_900_1000_over_floor`` / ``oc4_bacon2017_steps_1900_2000_over_floor`` —
+  the mean over seeds of each seed's mean steps over episodes 900–1000 / 1900–2000 divided
+  by the bacon2017 floor of the goal in force for that seed, with the IQM of those per-seed
+  ratios and its 95 % stratified-bootstrap interval (``benchmarks._report.seed_summary``);
+* ``oc4_option_duration_eta<η>`` for η = 0, 0.01, 0.02 (the deliberation costs of Harb,
+  Bacon, Klissarov & Precup 2018, "When waiting is not an option") — the mean option
+  duration, primitive steps per option execution ``Σ steps / Σ decisions`` over episodes
+  1900–2000, mean over seeds, with IQM and interval.
+
 Also printed: ``intra_option_value_error``, the RMS error of intra-option
 Q-learning's option values after 200k uniformly random primitive steps against the
 exact ``Q_O*`` of the hallway options (:func:`skillworks.experiments.option_learning.intra_option_value_error`).
@@ -36,29 +49,35 @@ ROOT = Path(__file__).resolve().parent.parent
 if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is sys.path[0], the repository root is not
     sys.path.insert(0, str(ROOT))
 
-from benchmarks._report import emit  # noqa: E402
+from benchmarks._report import emit, seed_summary  # noqa: E402
 from options.critic import OptionCriticConfig, mean_floor  # noqa: E402
-from skillworks.experiments.option_critic import four_rooms_transfer, transfer_goals  # noqa: E402
+from skillworks.experiments.option_critic import (  # noqa: E402
+    four_rooms, four_rooms_transfer, option_durations, transfer_goals,
+)
 from worlds.grid import GridWorld  # noqa: E402
 from worlds.layouts import G1  # noqa: E402
 
 SEEDS = range(10)
+DELIBERATION_COSTS = (0.0, 0.01, 0.02)
 PEER = "reference option-critic code (recorded)"
 PEER_EPS = 27.0
 # Recorded steps of the reference code, +1 for its 0-based step count, over its own floors.
 PEER_RATIO = {"oc4_900": (12.4 + 1) / 8.4, "oc4_1900": (31.7 + 1) / 9.5, "oc8_1900": (18.9 + 1) / 9.5}
 
 
-def run(config_for_seed, n_options: int) -> dict:
-    runs = [four_rooms_transfer(config_for_seed(n_options, seed)) for seed in SEEDS]
+def run(config_for_seed, n_options: int, dynamics: str = "sutton1999") -> dict:
+    runs = [four_rooms_transfer(config_for_seed(n_options, seed), dynamics=dynamics) for seed in SEEDS]
     steps = np.stack([r.steps for r in runs])
+    switches = np.stack([r.switches for r in runs])
     early, late = steps[:, 900:1000].mean(axis=1), steps[:, 1900:2000].mean(axis=1)
     floor_a = runs[0].floor_before
-    floor_b = float(np.mean([r.floor_after for r in runs]))
+    floors_b = np.array([r.floor_after for r in runs])
     seconds = sum(r.seconds for r in runs)
-    return {"early": early, "late": late, "floor_a": floor_a, "floor_b": floor_b,
+    return {"early": early, "late": late, "floor_a": floor_a, "floor_b": float(floors_b.mean()),
+            "early_ratio": early / floor_a, "late_ratio": late / floors_b,
             "eps": steps.shape[0] * steps.shape[1] / seconds, "sps": steps.sum() / seconds,
-            "goals": [r.goal for r in runs], "switch": np.stack([r.switches for r in runs])[:, 900:1000].mean()}
+            "goals": [r.goal for r in runs], "switch": switches[:, 900:1000].mean(),
+            "duration": option_durations(steps, switches + 1, slice(1900, 2000))}
 
 
 def main() -> None:
@@ -71,6 +90,8 @@ def main() -> None:
     print(f"seeds: {len(SEEDS)}")
 
     default = {m: run(lambda m, s: OptionCriticConfig(n_options=m, seed=s), m) for m in (4, 8)}
+    bacon = {eta: run(lambda m, s, eta=eta: OptionCriticConfig(n_options=m, deliberation_cost=eta, seed=s), 4,
+                      "bacon2017") for eta in DELIBERATION_COSTS}
     ref4 = run(lambda m, s: OptionCriticConfig.reference(n_options=m, seed=s), 4)
     for label, res in [("defaults, 4 options", default[4]), ("defaults, 8 options", default[8]),
                        ("reference hyper-parameters (T=1e-2, no baseline), 4 options", ref4)]:
@@ -94,7 +115,32 @@ def main() -> None:
                              ("oc4_reference_hparams_steps_1900_2000_over_floor",
                               ref4["late"].mean() / ref4["floor_b"], "oc4_1900")]:
         emit(name, round(value, 3), "× optimal floor", PEER, round(PEER_RATIO[key], 3), round(value / PEER_RATIO[key], 3))
+    bacon_figures(bacon)
     intra_option_figure()
+
+
+def bacon_figures(bacon: dict) -> None:
+    """The ``oc4_bacon2017_*`` and ``oc4_option_duration_eta*`` figures (module docstring)."""
+    floor_a = mean_floor(four_rooms(G1, "bacon2017"))
+    goal_floors = [mean_floor(four_rooms(g, "bacon2017")) for g in transfer_goals()]
+    res = bacon[0.0]
+    print(f"\nthe paper's moves (bacon2017: a failed move goes to a random empty adjacent cell), 4 options, "
+          f"defaults: floor G1 {floor_a:.3f}, new goals mean {np.mean(goal_floors):.3f} "
+          f"(range {min(goal_floors):.3f}–{max(goal_floors):.3f})")
+    for eta, r in bacon.items():
+        print(f"  η = {eta:g}: episodes 900–1000 {r['early'].mean():6.2f} steps "
+              f"(ratio {r['early_ratio'].mean():.3f}), "
+              f"1900–2000 {r['late'].mean():6.2f} steps (ratio {r['late_ratio'].mean():.3f}), option duration "
+              f"{r['duration'].mean():.3f} steps (seeds {np.round(r['duration'], 2).tolist()})")
+    print("targets: ≤ 1.3× floor at 900–1000, ≤ 2× floor at 1900–2000 (η = 0)\n")
+    for name, key, floor in [("oc4_bacon2017_steps_900_1000_over_floor", "early_ratio", floor_a),
+                             ("oc4_bacon2017_steps_1900_2000_over_floor", "late_ratio", res["floor_b"])]:
+        emit(name, round(float(res[key].mean()), 3), "× optimal floor (bacon2017 moves)", seeds=len(SEEDS),
+             floor=round(floor, 3), **seed_summary(res[key]))
+    for eta, r in bacon.items():
+        emit(f"oc4_option_duration_eta{eta:g}", round(float(r["duration"].mean()), 3),
+             "primitive steps per option, episodes 1900–2000 (bacon2017 moves)", deliberation_cost=eta,
+             seeds=len(SEEDS), **seed_summary(r["duration"]))
 
 
 def intra_option_figure() -> float:

@@ -458,3 +458,223 @@ def test_torch_option_critic_same_seed_same_numbers_and_errors():
         TorchOptionCritic(ContinuousChain(), lr=0.0)
     with pytest.raises(ValueError, match="non-finite"):
         TorchOptionCritic(ContinuousChain()).predict([np.nan])
+
+
+# ---------------------------------------------------------------- move rules of the option-critic literature
+def rule_by_hand(layout: Layout, goal, dynamics: str, fail: float = 1 / 3) -> np.ndarray:
+    """``P[s, a, s′]`` written from the rules' prose, cell by cell (independent of worlds.grid_model)."""
+    cells, index = layout.cells, {c: i for i, c in enumerate(layout.cells)}
+    moves = [(-1, 0), (1, 0), (0, -1), (0, 1)]
+
+    def go(c, m):
+        to = (c[0] + m[0], c[1] + m[1])
+        return to if to in index else c
+
+    def empty_around(c):
+        return [go(c, m) for m in moves if go(c, m) != c]
+
+    n = len(cells)
+    P = np.zeros((n, 4, n))
+    for s, c in enumerate(cells):
+        for a, m in enumerate(moves):
+            if c == goal:
+                P[s, a, s] = 1.0
+            elif dynamics == "bacon2017":        # fail: a random empty adjacent cell
+                P[s, a, index[go(c, m)]] += 1 - fail
+                for d in empty_around(c):
+                    P[s, a, index[d]] += fail / len(empty_around(c))
+            else:                                # published code: blocked does nothing, else maybe an extra move
+                mid = go(c, m)
+                if mid == c:
+                    P[s, a, s] = 1.0
+                    continue
+                P[s, a, index[mid]] += 1 - fail
+                for d in empty_around(mid):
+                    P[s, a, index[d]] += fail / len(empty_around(mid))
+    return P
+
+
+@pytest.mark.parametrize("dynamics, floor", [("sutton1999", 15.01), ("bacon2017", 12.06), ("published_code", 8.39)])
+def test_each_move_rule_gives_its_published_optimal_floor(dynamics, floor):
+    env = GridWorld(start=None, goal=G1, dynamics=dynamics)
+    assert round(mean_floor(env), 2) == floor
+    if dynamics != "sutton1999":
+        np.testing.assert_allclose(env.P, rule_by_hand(FOUR_ROOMS, G1, dynamics), atol=1e-15)
+    np.testing.assert_allclose(env.P_sparse.toarray().reshape(env.P.shape), env.P, atol=1e-15)
+    arrive = np.where(env.terminal, 1.0, 0.0)
+    np.testing.assert_allclose(env.R[~env.terminal], (env.P @ arrive)[~env.terminal], atol=1e-15)
+    # The floor is the exact solution of T = 1 + P_greedy T (linear solve of the greedy policy).
+    T = min_expected_steps(TabularMDP.from_env(env))
+    ok = ~env.terminal
+    greedy = (1.0 + env.P @ T).argmin(axis=1)
+    P_pi = env.P[np.arange(env.n_cells), greedy][np.ix_(ok, ok)]
+    T_pi = np.linalg.solve(np.eye(ok.sum()) - P_pi, np.ones(ok.sum()))
+    assert T_pi.mean() == pytest.approx(floor, abs=0.005)
+
+
+def test_default_move_rule_keeps_the_existing_model_bit_for_bit():
+    plain, named = GridWorld(start=None, goal=G1), GridWorld(start=None, goal=G1, dynamics="sutton1999")
+    np.testing.assert_array_equal(plain.P, named.P)
+    np.testing.assert_array_equal(plain.R, named.R)
+    plain.reset(seed=3), named.reset(seed=3)
+    assert [plain.step(k % 4) for k in range(200)] == [named.step(k % 4) for k in range(200)]
+
+
+@pytest.mark.parametrize("dynamics", ["bacon2017", "published_code"])
+def test_stepping_draws_the_exact_model_and_repeats_with_the_seed(dynamics):
+    env = GridWorld(start=None, goal=G1, dynamics=dynamics, max_episode_steps=1)
+    env.reset(seed=0)
+    n = 20000
+    for s in (0, 30, 61):   # a corner, a room cell, next to the goal
+        counts = np.bincount([env.reset(options={"start": s}) and env.step(3)[0] for _ in range(n)],
+                             minlength=env.n_cells)
+        p = env.P[s, 3]
+        assert np.all(np.abs(counts / n - p) <= 5 * np.sqrt(p * (1 - p) / n) + 1e-12)
+    runs = []
+    for _ in range(2):
+        env = GridWorld(start=None, goal=G1, dynamics=dynamics)
+        env.reset(seed=9)
+        runs.append([env.step(k % 4) for k in range(300)])
+    assert runs[0] == runs[1]
+    with pytest.raises(ValueError, match="action"):
+        env.step(-1)
+
+
+def test_bad_move_rule_and_deliberation_cost_raise():
+    with pytest.raises(ValueError, match="dynamics"):
+        GridWorld(dynamics="bacon")
+    for value in (-0.01, float("nan"), True, "0.1"):
+        with pytest.raises(ValueError, match="deliberation_cost"):
+            OptionCriticConfig(deliberation_cost=value)
+        with pytest.raises(ValueError, match="deliberation_cost"):
+            TorchOptionCritic(ContinuousChain(), deliberation_cost=value)
+    mdp, theta, vartheta, pi_omega, d0 = tiny_problem()
+    with pytest.raises(ValueError, match="deliberation_cost"):
+        exact_objective(mdp, GAMMA, theta, vartheta, pi_omega, TEMP, d0, deliberation_cost=-1.0)
+
+
+# ---------------------------------------------------------------- deliberation cost (Harb et al. 2018)
+ETA = 0.3
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_gradient_theorems_with_a_deliberation_cost_match_finite_differences(seed):
+    mdp, theta, vartheta, pi_omega, d0 = tiny_problem(seed)
+    fd = finite_difference(lambda vt: exact_objective(mdp, GAMMA, theta, vt, pi_omega, TEMP, d0, ETA), vartheta)
+    thm = termination_gradient_theorem(mdp, GAMMA, theta, vartheta, pi_omega, TEMP, d0, ETA)
+    np.testing.assert_allclose(thm, fd, rtol=1e-5, atol=1e-8)
+    plain = termination_gradient_theorem(mdp, GAMMA, theta, vartheta, pi_omega, TEMP, d0)
+    assert np.abs(thm - plain).max() > 1e-3          # the cost changes the gradient
+    fd = finite_difference(lambda th: exact_objective(mdp, GAMMA, th, vartheta, pi_omega, TEMP, d0, ETA), theta)
+    np.testing.assert_allclose(policy_gradient_theorem(mdp, GAMMA, theta, vartheta, pi_omega, TEMP, d0, ETA), fd,
+                               rtol=1e-5, atol=1e-8)
+
+
+def test_objective_with_a_deliberation_cost_is_the_simulated_return_less_the_switching_costs():
+    """Monte Carlo of the option chain with a cost η on every termination (the first choice is free)."""
+    mdp, theta, vartheta, pi_omega, d0 = tiny_problem(1)
+    pi, beta = boltzmann(theta, TEMP), sigmoid(vartheta)
+    rng = np.random.default_rng(0)
+    N, horizon = 20000, 150
+    s = rng.choice(5, size=N, p=d0)
+    w = (rng.random(N)[:, None] > np.cumsum(pi_omega[s], axis=1)).sum(axis=1)
+    ret, cost, disc, alive = np.zeros(N), np.zeros(N), np.ones(N), np.ones(N, bool)
+    for _ in range(horizon):
+        a = (rng.random(N)[:, None] > np.cumsum(pi[s, w], axis=1)).sum(axis=1)
+        ret += alive * disc * mdp.R[s, a]
+        s = (rng.random(N)[:, None] > np.cumsum(mdp.P[s, a], axis=1)).sum(axis=1)
+        disc = disc * GAMMA
+        alive &= ~mdp.terminal[s]
+        ends = alive & (rng.random(N) < beta[s, w])
+        cost += ends * disc
+        fresh = (rng.random(N)[:, None] > np.cumsum(pi_omega[s], axis=1)).sum(axis=1)
+        w = np.where(ends, fresh, w)
+    for eta in (0.0, ETA):
+        total = ret - eta * cost
+        se = total.std() / np.sqrt(N)
+        assert abs(total.mean() - exact_objective(mdp, GAMMA, theta, vartheta, pi_omega, TEMP, d0, eta)) < 4 * se
+    assert ETA * cost.mean() > 20 * cost.std() / np.sqrt(N)    # the cost term is resolved, not noise
+
+
+def test_first_updates_with_a_deliberation_cost_match_the_equations_by_hand():
+    gamma, eta, xi = 0.9, 0.2, 0.05
+    env = chain_env()
+    oc = TabularOptionCritic(env, n_options=2, gamma=gamma, epsilon=0.0, temperature=1.0, baseline=False,
+                             termination_reg=xi, deliberation_cost=eta, seed=0)
+    q0, q1 = [1.0, 0.0], [0.2, 0.6]
+    oc.q_omega[0], oc.q_omega[1] = q0, q1
+    oc.learn(env, total_episodes=1)
+    (o,) = np.flatnonzero(oc.q_u[0].sum(axis=1))
+    (a0,) = np.flatnonzero(oc.q_u[0, o])
+    # g = γ[(1−β)Q_Ω(1,ω) + β(max Q_Ω(1) − η)], then ϑ −= α_ϑ β(1−β)(Q_Ω(1,ω) − V_Ω(1) + ξ + η).
+    g = gamma * (0.5 * q1[o] + 0.5 * (max(q1) - eta))
+    assert oc.q_u[0, o, a0] == pytest.approx(0.5 * g)
+    assert oc.q_omega[0, o] == pytest.approx(q0[o] + 0.5 * (g - q0[o]))
+    assert oc.vartheta[1, o] == pytest.approx(-0.25 * 0.25 * (q1[o] - max(q1) + xi + eta))
+
+
+def mean_duration(oc, env, episodes: int) -> float:
+    hist = oc.learn(env, total_episodes=episodes).episode_stats[-episodes // 3:]
+    return sum(h["steps"] for h in hist) / sum(h["decisions"] for h in hist)
+
+
+def test_a_larger_deliberation_cost_gives_longer_options_on_a_fixed_seed_set():
+    env = GridWorld(start=None, goal=G1, dynamics="bacon2017")
+    durations = [np.mean([mean_duration(TabularOptionCritic(env, n_options=4, deliberation_cost=eta, seed=seed),
+                                        env, 300) for seed in range(5)]) for eta in (0.0, 0.02, 0.1)]
+    assert durations[0] < durations[1] < durations[2]
+    assert durations[2] > 1.1 * durations[0]
+
+
+def test_torch_deliberation_cost_enters_the_critic_target_and_the_termination_advantage():
+    """One update with plain SGD (step 1): the parameter change is minus the gradient of the documented losses."""
+    gamma, xi, eta = 0.9, 0.05, 0.3
+    env = ContinuousChain()
+    oc = TorchOptionCritic(env, n_options=3, hidden=(8,), gamma=gamma, termination_reg=xi, deliberation_cost=eta,
+                           seed=3)
+    oc.optimizer = torch.optim.SGD(oc.net.parameters(), lr=1.0)
+    before = copy.deepcopy(oc.net)
+    oc.learn(env, total_steps=1)
+    with torch.no_grad():
+        q, _, _ = before(torch.zeros(1))
+        q2, beta2, _ = before(torch.tensor([env.x], dtype=torch.float32))
+        d_term = oc.net.term.bias - before.term.bias
+        d_q = oc.net.q.bias - before.q.bias
+    (o,) = np.flatnonzero(d_term.numpy())                    # only the running option's termination moves
+    b = float(beta2[o])
+    adv = float(q2[o] - q2.max()) + xi + eta                   # A(s′, ω) + ξ + η
+    assert float(d_term[o]) == pytest.approx(-b * (1 - b) * adv, rel=1e-4)
+    g = gamma * ((1 - b) * float(q2[o]) + b * (float(q2.max()) - eta))   # r = 0, s′ not terminal
+    assert float(d_q[o]) == pytest.approx(g - float(q[o]), rel=1e-4)
+    assert np.count_nonzero(d_q.numpy()) == 1
+
+
+def test_experiment_defaults_to_the_papers_moves_and_writes_the_duration_study(tmp_path):
+    import json
+
+    from skillworks.experiments.option_critic import TransferConfig, duration_label, option_durations, run
+
+    assert TransferConfig().dynamics == "bacon2017"
+    config = TransferConfig(variants=("OC 4",), seeds=2, episodes=100, max_steps=200, duration_costs=(0.0, 0.05))
+    summary = run(config, tmp_path / "run", progress=False, tensorboard=False)
+    assert summary["floor_before"] == pytest.approx(12.056, abs=5e-4)          # the bacon2017 floor of G1
+    record = json.loads((tmp_path / "run" / "durations.json").read_text(encoding="utf-8"))
+    assert (tmp_path / "run" / "durations.png").stat().st_size > 0 and (tmp_path / "run" / "transfer.png").exists()
+    rows = _rows(tmp_path / "run")
+    for label in ("OC 4", duration_label(0.0)):      # same seed, same config (η = 0): the same episodes
+        steps = np.array([[r["steps"] for r in rows if r["variant"] == label and r["seed"] == s] for s in (0, 1)])
+        decisions = np.array([[r["decisions"] for r in rows if r["variant"] == label and r["seed"] == s]
+                              for s in (0, 1)])
+        np.testing.assert_allclose(record["last_100"][duration_label(0.0)], option_durations(steps, decisions),
+                                   atol=1e-4)
+    assert summary["option duration (last 100)"][duration_label(0.05)] > 1.0
+    for kw, word in [({"dynamics": "bacon"}, "dynamics"), ({"duration_costs": (-0.1,)}, "deliberation_cost"),
+                     ({"deliberation_cost": -1.0}, "deliberation_cost")]:
+        with pytest.raises(ValueError, match=word):
+            TransferConfig(**kw)
+
+
+def _rows(run_dir):
+    from skillworks.runs import CsvLog
+
+    return CsvLog(run_dir / "metrics.csv").rows()

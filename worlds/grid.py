@@ -56,6 +56,15 @@ attribute       dtype, shape            meaning
 
     P[s, a, ·] = (1 − slip) · δ(next_state[s, a]) + Σ_{b ≠ a} (slip / 3) · δ(next_state[s, b])
 
+That is ``dynamics="sutton1999"`` (the default).  The two other move rules of the
+option-critic literature (:data:`worlds.grid_model.DYNAMICS`, equations in
+:func:`worlds.grid_model.outcome_table`): ``"bacon2017"`` — a failed move (probability
+``slip``) takes the agent to a uniformly drawn free neighbour of its cell (Bacon, Harb &
+Precup 2017, "The option-critic architecture"); ``"published_code"`` — the rule of those
+authors' published four-rooms code: a move into a wall does nothing, a successful move is
+followed with probability ``slip`` by an extra move to a uniform free neighbour of the new cell.
+``P``, ``P_sparse`` and ``R`` follow the rule in force.
+
 ## Rewards
 
 ``goal_reward`` (default 1) on the step that reaches the goal, ``step_reward``
@@ -83,6 +92,8 @@ attribute       dtype, shape            meaning
                       unknown letter or an unreachable goal raises
                       :class:`~worlds.layout.LayoutError` naming line and column.
 ``slip``              probability in ``[0, 1)`` that another move replaces the intended one
+                      (``dynamics="published_code"``: that an extra move follows it)
+``dynamics``          move rule: ``"sutton1999"`` (default), ``"bacon2017"`` or ``"published_code"``
 ``goal_reward``       reward on reaching the goal
 ``step_reward``       reward on every other step
 ``max_episode_steps`` truncation horizon, ``None`` for none
@@ -102,7 +113,8 @@ and marks a policy's action per cell with an arrow.  A window (pygame):
 
 ``step`` keeps numpy out of its hot path: the successor table is Python lists
 and dicts, slip outcomes are drawn from ``self.np_random`` 4096 at a time, and
-observations and rewards are Python ints and floats.  ``step`` returns an empty
+observations and rewards are Python ints and floats.  With another ``dynamics`` the
+instance's ``step`` is the outcome-list sampler (one uniform per step, drawn 4096 at a time).  ``step`` returns an empty
 ``info``; the cell is ``env.cell`` or ``layout.cells[obs]``.
 
 ## Version history
@@ -118,8 +130,8 @@ import gymnasium as gym
 import numpy as np
 
 from .batched_grid import BatchedGridWorld
-from .grid_model import (CellSpec, LazyExactModel, init_model, resolve_cell, slip_model, slip_thresholds,
-                         successor_table)
+from .grid_model import (CellSpec, LazyExactModel, check_dynamics, dynamics_reward, init_model, outcome_lists,
+                         resolve_cell, slip_model, slip_thresholds, successor_table)
 from .layout import MOVES, Cell, Layout
 from .layouts import FOUR_ROOMS, G1, START
 
@@ -275,12 +287,20 @@ class GridWorld(LazyExactModel, gym.Env):
         max_episode_steps: int | None = None,
         render_mode: str | None = None,
         cell_px: int = 16,
+        dynamics: str = "sutton1999",
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
         if isinstance(cell_px, bool) or int(cell_px) != cell_px or cell_px < 4:
             raise ValueError(f"cell_px must be an integer of at least 4, got {cell_px!r}")
-        init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
+        reward_to = init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
+        self.dynamics = check_dynamics(dynamics)
+        self._outcomes = None
+        if self.dynamics != "sutton1999":
+            self.R = dynamics_reward(self.next_state, self.terminal, self.slip, self.dynamics, reward_to)
+            self._outcomes = [dict(enumerate(row)) for row in
+                              outcome_lists(self.next_state, self.terminal, self.slip, self.dynamics)]
+            self.step = self._step_outcomes
         self.render_mode = render_mode
         self.cell_px = int(cell_px)
         n = self.n_cells
@@ -343,8 +363,36 @@ class GridWorld(LazyExactModel, gym.Env):
             return nxt, (0.0 if s == nxt else self.goal_reward), True, left == 0, {}
         return nxt, self.step_reward, False, left == 0, {}
 
+    def _step_outcomes(self, action):
+        """:meth:`step` under ``dynamics`` other than ``"sutton1999"``: ``s′`` drawn from the outcome lists."""
+        try:
+            u = next(self._slips)
+        except StopIteration:
+            self._slips = self._draw_slips()
+            u = next(self._slips)
+        s = self._s
+        if type(action) is not int:
+            action = self._action(action)
+        try:
+            cdf, succ = self._outcomes[s][action]
+        except (KeyError, TypeError):
+            raise self._bad_step(action) from None
+        k = 0
+        while u >= cdf[k]:
+            k += 1
+        nxt = succ[k]
+        self._s = nxt
+        left = self._left - 1 if self._limit >= 0 else -1
+        self._left = left
+        if nxt == self.goal:
+            return nxt, (0.0 if s == nxt else self.goal_reward), True, left == 0, {}
+        return nxt, self.step_reward, False, left == 0, {}
+
     def _draw_slips(self):
-        """An iterator over the next ``_BLOCK`` slip offsets drawn from ``self.np_random``."""
+        """An iterator over the next ``_BLOCK`` slip offsets (other ``dynamics``: uniforms), drawn from
+        ``self.np_random``."""
+        if self._outcomes is not None:
+            return iter(self.np_random.random(_BLOCK).tolist())
         t1, t2, t3 = self._thresholds
         u = self.np_random.random(_BLOCK)
         return iter(((u >= t1).astype(np.int64) + (u >= t2) + (u >= t3)).tolist())

@@ -17,6 +17,25 @@ row-major order) and the moves of :data:`~worlds.layout.MOVES`:
 * :func:`slip_thresholds` — a uniform ``u`` gives the slip offset
   ``k = [u ≥ 1 − slip] + [u ≥ 1 − 2 slip / 3] + [u ≥ 1 − slip / 3]``; the executed move is
   ``(a + k) mod 4``, which is the slip model above.
+* :func:`outcome_table` — the move rules of :data:`DYNAMICS` as outcome lists
+  ``succ[s, a, k]``, ``prob[s, a, k]`` (``F(c)`` = the free neighbours of cell ``c``,
+  ``m = next_state[s, a]``):
+
+  - ``"sutton1999"`` (Sutton, Precup & Singh 1999, "Between MDPs and semi-MDPs"): the slip model above;
+  - ``"bacon2017"`` (Bacon, Harb & Precup 2017, "The option-critic architecture": a failed move
+    takes the agent to a random empty adjacent cell):
+    ``P[s, a, ·] = (1 − slip) δ(m) + Σ_{c ∈ F(s)} (slip / |F(s)|) δ(c)``;
+  - ``"published_code"`` (the four-rooms environment of the option-critic authors' published code,
+    ``fourrooms.py``): a move into a wall does nothing; a successful move to ``m`` is followed, with
+    probability ``slip``, by an extra move to a uniform free neighbour of ``m``:
+    ``P[s, a, ·] = δ(s)`` if ``m = s``, else ``(1 − slip) δ(m) + Σ_{c ∈ F(m)} (slip / |F(m)|) δ(c)``.
+    Only the final cell counts: passing through the goal on the way to the extra move does not end
+    the episode.
+
+  Mean optimal floors on :data:`~worlds.layouts.FOUR_ROOMS` with goal ``G1`` and ``slip = 1/3``
+  (uniform non-goal starts): 15.01, 12.06 and 8.39 steps.
+* :func:`dynamics_model`, :func:`sparse_dynamics_model`, :func:`dynamics_reward` — dense ``P``,
+  sparse ``P`` and ``R`` of any of them.
 """
 
 from __future__ import annotations
@@ -29,7 +48,11 @@ from gymnasium import spaces
 from .layout import MOVES, Cell, Layout, LayoutError
 
 __all__ = ["CellSpec", "resolve_cell", "successor_table", "slip_model", "sparse_slip_model", "LazyExactModel",
-           "slip_thresholds", "init_model"]
+           "slip_thresholds", "init_model", "DYNAMICS", "check_dynamics", "outcome_table", "dynamics_model",
+           "sparse_dynamics_model", "dynamics_reward", "outcome_lists"]
+
+DYNAMICS = ("sutton1999", "bacon2017", "published_code")
+"""The move rules of :func:`outcome_table`."""
 
 CellSpec = Cell | str | int
 """A cell given as ``(row, col)``, a layout letter or a cell index."""
@@ -119,15 +142,20 @@ class LazyExactModel:
     """Mixin of the grid envs: the dense ``P[s, a, s']`` is built on first access only.
 
     ``P`` takes ``8 · 4 · n²`` bytes (104 cells: 0.35 MB; 14 400 cells: 6.6 GB), so it is
-    never built by the constructor; ``P_sparse`` is the same model in O(n) memory.
+    never built by the constructor; ``P_sparse`` is the same model in O(n) memory.  The move
+    rule is the env's ``dynamics`` (:data:`DYNAMICS`; ``"sutton1999"`` unless the env sets another).
     """
+
+    dynamics = "sutton1999"
 
     @property
     def P(self) -> np.ndarray:
-        """float64 ``[n, 4, n]``, built (and cached) on first access; see :func:`slip_model`."""
+        """float64 ``[n, 4, n]``, built (and cached) on first access; see :func:`slip_model`, :func:`dynamics_model`."""
         P = self.__dict__.get("_P_dense")
         if P is None:
-            P = self.__dict__["_P_dense"] = slip_model(self.next_state, self.terminal, self.slip)
+            P = self.__dict__["_P_dense"] = (
+                slip_model(self.next_state, self.terminal, self.slip) if self.dynamics == "sutton1999"
+                else dynamics_model(self.next_state, self.terminal, self.slip, self.dynamics))
         return P
 
     @property
@@ -135,7 +163,9 @@ class LazyExactModel:
         """``scipy.sparse.csr_array`` ``(n·4, n)``, row ``4 s + a``; see :func:`sparse_slip_model`."""
         P = self.__dict__.get("_P_sparse")
         if P is None:
-            P = self.__dict__["_P_sparse"] = sparse_slip_model(self.next_state, self.terminal, self.slip)
+            P = self.__dict__["_P_sparse"] = (
+                sparse_slip_model(self.next_state, self.terminal, self.slip) if self.dynamics == "sutton1999"
+                else sparse_dynamics_model(self.next_state, self.terminal, self.slip, self.dynamics))
         return P
 
 
@@ -233,3 +263,100 @@ def init_model(env, layout, start, goal, slip, goal_reward, step_reward, max_epi
     env.R = _expected_reward(env.next_state, env.terminal, env.slip, reward_to)
     env.R[env.terminal] = 0.0
     return reward_to
+
+
+# --------------------------------------------------------------------------- move rules (DYNAMICS)
+def check_dynamics(dynamics: str) -> str:
+    """``dynamics`` if it is one of :data:`DYNAMICS`, else ``ValueError`` naming it."""
+    if not isinstance(dynamics, str) or dynamics not in DYNAMICS:
+        raise ValueError(f"dynamics must be one of {list(DYNAMICS)}, got {dynamics!r}")
+    return dynamics
+
+
+def outcome_table(next_state: np.ndarray, terminal: np.ndarray, slip: float,
+                  dynamics: str) -> tuple[np.ndarray, np.ndarray]:
+    """``succ[s, a, k]`` (int64) and ``prob[s, a, k]`` (``Σ_k prob = 1``) of a move rule (module docstring).
+
+    ``k = 0`` is the intended move (``sutton1999``: ``k`` is the slip offset, move ``(a + k) mod 4``;
+    otherwise ``k = 1 + b`` is the failure or extra move ``b``, probability 0 where ``b`` leads into a
+    wall).  A cell with no free neighbour keeps the failure probability in place.  Terminal rows are
+    absorbing (``succ = s``, ``prob = 1`` at ``k = 0``).  Vectorised, O(cells).
+    """
+    check_dynamics(dynamics)
+    slip = _check_probability(slip)
+    n, n_actions = next_state.shape
+    own = np.arange(n)
+    if dynamics == "sutton1999":
+        succ = np.stack([next_state[:, (np.arange(n_actions) + k) % n_actions] for k in range(n_actions)], axis=2)
+        prob = np.broadcast_to(np.array([1.0 - slip] + [slip / (n_actions - 1)] * (n_actions - 1)),
+                               (n, n_actions, n_actions)).copy()
+    else:
+        free = next_state != own[:, None]                                   # [c, b]
+        n_free = free.sum(axis=1)
+        # p_fail[c, b]: probability of failure (or extra) move b from cell c.
+        p_fail = np.where(n_free[:, None] > 0, free * slip / np.maximum(n_free, 1)[:, None], slip / n_actions)
+        base = own[:, None].repeat(n_actions, axis=1) if dynamics == "bacon2017" else next_state   # [s, a]
+        succ = np.concatenate([next_state[:, :, None], next_state[base]], axis=2)                  # [s, a, 1 + b]
+        prob = np.concatenate([np.full((n, n_actions, 1), 1.0 - slip), p_fail[base]], axis=2)
+        if dynamics == "published_code":
+            blocked = next_state == own[:, None]                            # a move into a wall does nothing
+            prob[blocked] = np.eye(1, n_actions + 1)[0]
+    goals = np.flatnonzero(terminal)
+    succ[goals] = goals[:, None, None]
+    prob[goals] = np.eye(1, succ.shape[2])[0]
+    return succ, prob
+
+
+def dynamics_model(next_state: np.ndarray, terminal: np.ndarray, slip: float, dynamics: str) -> np.ndarray:
+    """Dense ``P[s, a, s′] = Σ_k prob[s, a, k] δ(succ[s, a, k])`` of :func:`outcome_table`."""
+    succ, prob = outcome_table(next_state, terminal, slip, dynamics)
+    n, n_actions, _ = succ.shape
+    P = np.zeros((n, n_actions, n))
+    s_idx = np.broadcast_to(np.arange(n)[:, None, None], succ.shape)
+    a_idx = np.broadcast_to(np.arange(n_actions)[None, :, None], succ.shape)
+    np.add.at(P, (s_idx, a_idx, succ), prob)
+    return P
+
+
+def sparse_dynamics_model(next_state: np.ndarray, terminal: np.ndarray, slip: float, dynamics: str):
+    """:func:`dynamics_model` as a ``scipy.sparse.csr_array`` ``(n·4, n)``, row ``4 s + a`` (O(cells) memory)."""
+    from scipy import sparse
+
+    succ, prob = outcome_table(next_state, terminal, slip, dynamics)
+    n, n_actions, K = succ.shape
+    rows = np.repeat(np.arange(n * n_actions), K)
+    keep = prob.reshape(-1) > 0
+    coo = sparse.coo_array((prob.reshape(-1)[keep], (rows[keep], succ.reshape(-1)[keep])), shape=(n * n_actions, n))
+    out = coo.tocsr()
+    out.sum_duplicates()
+    out.sort_indices()
+    return out
+
+
+def dynamics_reward(next_state: np.ndarray, terminal: np.ndarray, slip: float, dynamics: str,
+                    reward_to: np.ndarray) -> np.ndarray:
+    """``R[s, a] = Σ_k prob[s, a, k] r(succ[s, a, k])`` of :func:`outcome_table`, ``R[goal, a] = 0``."""
+    succ, prob = outcome_table(next_state, terminal, slip, dynamics)
+    R = (prob * np.asarray(reward_to, float)[succ]).sum(axis=2)
+    R[np.asarray(terminal, bool)] = 0.0
+    return R
+
+
+def outcome_lists(next_state: np.ndarray, terminal: np.ndarray, slip: float, dynamics: str) -> list:
+    """``out[s][a] = (cdf, successors)``: the distinct successors of :func:`outcome_table` with positive
+    probability (merged, in first-seen order) and their cumulative probabilities, the last set to 2 so
+    every uniform ``u ∈ [0, 1)`` falls in a bucket (nested lists for a numpy-free stepping loop)."""
+    succ, prob = outcome_table(next_state, terminal, slip, dynamics)
+    out = []
+    for s_row, p_row in zip(succ.tolist(), prob.tolist()):
+        row = []
+        for targets, probs in zip(s_row, p_row):
+            merged: dict[int, float] = {}
+            for t, p in zip(targets, probs):
+                if p > 0.0:
+                    merged[t] = merged.get(t, 0.0) + p
+            cdf = np.cumsum(list(merged.values())).tolist()
+            cdf[-1] = 2.0
+            row.append((cdf, list(merged)))
+        out.append(row)
+    return out

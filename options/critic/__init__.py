@@ -1,7 +1,8 @@
 """Option-critic (Bacon, Harb & Precup 2017): exact theory, a tabular learner and a torch learner.
 
 * :mod:`options.critic.theory` — ``π_θ = softmax(θ/T)``, ``β_ϑ = σ(ϑ)``, the exact
-  option values ``Q_Ω, Q_U, U, V_Ω`` of the augmented chain, the intra-option
+  option values ``Q_Ω, Q_U, U, V_Ω`` of the augmented chain (optionally with a
+  deliberation cost η per termination, Harb et al. 2018), the intra-option
   policy and termination gradient theorems, ``J = Σ d0 V_Ω`` and the optimal floor;
 * :mod:`options.critic.tabular` — :class:`TabularOptionCritic` (Algorithm 1 of the
   paper on an exact model of the world);

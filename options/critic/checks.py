@@ -1,24 +1,27 @@
 """Argument checks shared by the tabular and the torch option-critic (no equations here).
 
 Both configurations share ``n_options ≥ 1``, ``max_steps ≥ 1``, ``γ ∈ [0, 1]``,
-``ε ∈ [0, 1]``, a finite temperature ``T > 0`` and a finite termination margin
-``ξ``; both learners take the running option (``state``).  Their action masks go through
-the one mask check, :func:`options.protocol.check_mask`.
+``ε ∈ [0, 1]``, a finite temperature ``T > 0``, a finite termination margin
+``ξ`` and a finite deliberation cost ``η ≥ 0`` (:func:`check_deliberation_cost`, also
+used by :mod:`options.critic.theory`); both learners take the running option
+(``state``).  Their action masks go through the one mask check,
+:func:`options.protocol.check_mask`.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 from ..option import check_count
 
-__all__ = ["check_shared", "check_option"]
+__all__ = ["check_shared", "check_option", "check_deliberation_cost"]
 
 
 def check_shared(cfg: Any) -> None:
     """Checks common to both configs: ``n_options``, ``gamma``, ``epsilon``, ``temperature``,
-    ``termination_reg``, ``max_steps`` (the integer fields are normalised to ``int``)."""
+    ``termination_reg``, ``deliberation_cost``, ``max_steps`` (the integer fields are normalised to ``int``)."""
     cfg.n_options = check_count(cfg.n_options, "n_options", optional=False)
     cfg.max_steps = check_count(cfg.max_steps, "max_steps", optional=False)
     if not 0.0 <= cfg.gamma <= 1.0:
@@ -29,6 +32,15 @@ def check_shared(cfg: Any) -> None:
         raise ValueError(f"temperature must be a finite number > 0, got {cfg.temperature!r}")
     if not math.isfinite(cfg.termination_reg):
         raise ValueError(f"termination_reg must be finite, got {cfg.termination_reg!r}")
+    cfg.deliberation_cost = check_deliberation_cost(cfg.deliberation_cost)
+
+
+def check_deliberation_cost(value: Any) -> float:
+    """``value`` as a float if it is a finite number ``≥ 0``, else ``ValueError`` naming ``deliberation_cost``."""
+    eta = float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else math.nan
+    if not (math.isfinite(eta) and eta >= 0.0):
+        raise ValueError(f"deliberation_cost must be a finite number ≥ 0, got {value!r}")
+    return eta
 
 
 def check_option(state: Any, m: int) -> None:

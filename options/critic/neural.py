@@ -9,14 +9,18 @@ expectation given ``s, ω, a``).  Online, one Adam update per primitive step
 ``s, ω, a → r, s′`` (an :class:`options.transition.Transition` with discount
 ``d = γ``, or 0 when the episode terminated), on the losses (``sg`` = stop-gradient)::
 
-    g      = r + d · sg[(1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) max_ω′ Q_Ω(s′, ω′)]
+    g      = r + d · sg[(1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) (max_ω′ Q_Ω(s′, ω′) − η)]
     critic = ½ (g − Q_Ω(s, ω))²
-    actor  = −log π(a|s, ω) · sg[g − Q_Ω(s, ω)] − η H(π(·|s, ω))      (Q_U estimated by g, baseline Q_Ω)
-    term   = 1[not terminated] β(s′, ω) · sg[Q_Ω(s′, ω) − max_ω′ Q_Ω(s′, ω′) + ξ]
+    actor  = −log π(a|s, ω) · sg[g − Q_Ω(s, ω)] − λ_H H(π(·|s, ω))    (Q_U estimated by g, baseline Q_Ω)
+    term   = 1[not terminated] β(s′, ω) · sg[Q_Ω(s′, ω) − max_ω′ Q_Ω(s′, ω′) + ξ + η]
 
-so the termination gradient is ``∂β(s′, ω) (Q_Ω(s′, ω) − V_Ω(s′) + ξ)`` at ``s′``
-with ``V_Ω = max`` as in the tabular case.  After the update the running option
-ends with probability ``β(s′, ω)`` and a new one is drawn ε-greedily on ``Q_Ω(s′, ·)``.
+so the termination gradient is ``∂β(s′, ω) (Q_Ω(s′, ω) − V_Ω(s′) + ξ + η)`` at ``s′``
+with ``V_Ω = max`` as in the tabular case: ``ξ`` (``termination_reg``) is Bacon et al.
+2017's termination regulariser, ``η`` (``deliberation_cost``, default 0) the deliberation
+cost of Harb, Bacon, Klissarov & Precup 2018 ("When waiting is not an option: learning
+options with a deliberation cost"; A2OC's ``A(s′, ω) + η``), a cost charged on each
+termination and so also in the critic's target, ``λ_H`` (``entropy_reg``) the entropy
+weight.  After the update the running option ends with probability ``β(s′, ω)`` and a new one is drawn ε-greedily on ``Q_Ω(s′, ·)``.
 
 Episodes: each starts with ``env.reset(seed=self._reset_seed())`` — the
 learner's seed for its first episode ever, ``None`` afterwards, so the env
@@ -50,7 +54,8 @@ __all__ = ["TorchOptionCriticConfig", "TorchOptionCritic"]
 
 @dataclass
 class TorchOptionCriticConfig:
-    """Hyper-parameters of :class:`TorchOptionCritic` (``η`` = ``entropy_reg``, ``ξ`` = ``termination_reg``)."""
+    """Hyper-parameters of :class:`TorchOptionCritic` (``λ_H`` = ``entropy_reg``, ``ξ`` = ``termination_reg``,
+    ``η`` = ``deliberation_cost``; equations in the module docstring)."""
 
     n_options: int = 4
     hidden: tuple[int, ...] = (64, 64)
@@ -60,6 +65,7 @@ class TorchOptionCriticConfig:
     temperature: float = 1.0
     termination_reg: float = 0.01
     entropy_reg: float = 0.01
+    deliberation_cost: float = 0.0
     max_steps: int = 1000
     seed: int | None = None
 
@@ -198,10 +204,10 @@ class TorchOptionCritic(Learner):
                     x2 = self._tensor(t.next_obs)
                     q2, beta2, _ = net(x2)
                     with torch.no_grad():
-                        u2 = (1.0 - beta2[o]) * q2[o] + beta2[o] * q2.max()
+                        u2 = (1.0 - beta2[o]) * q2[o] + beta2[o] * (q2.max() - cfg.deliberation_cost)
                         g = t.reward + t.discount * u2
                         adv = g - q[o]
-                        term_adv = q2[o] - q2.max() + cfg.termination_reg
+                        term_adv = q2[o] - q2.max() + cfg.termination_reg + cfg.deliberation_cost
                     entropy = -(logp.exp() * logp).sum()
                     loss = (0.5 * (g - q[o]) ** 2 - logp[a] * adv - cfg.entropy_reg * entropy
                             + (0.0 if t.terminated else 1.0) * beta2[o] * term_adv)

@@ -8,7 +8,7 @@ theorems: :mod:`options.critic.theory`.  The policy over options is ε-greedy on
 1. critic, intra-option Q-learning, both tables toward one target::
 
        g = r                                                    if s′ is terminal
-       g = r + γ [(1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) max_ω′ Q_Ω(s′, ω′)]   otherwise
+       g = r + γ [(1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) (max_ω′ Q_Ω(s′, ω′) − η)]   otherwise
        Q_U(s, ω, a) += α_c (g − Q_U(s, ω, a))
        Q_Ω(s, ω)    += α_c (g − Q_Ω(s, ω))
 
@@ -24,13 +24,21 @@ theorems: :mod:`options.critic.theory`.  The policy over options is ε-greedy on
 3. termination, at the *next* state ``s′`` for the option that was running
    there, fed by ``Q_Ω`` (not ``Q_U``)::
 
-       ϑ[s′, ω] −= α_ϑ β(s′, ω)(1 − β(s′, ω)) (Q_Ω(s′, ω) − V_Ω(s′) + ξ)
+       ϑ[s′, ω] −= α_ϑ β(s′, ω)(1 − β(s′, ω)) (Q_Ω(s′, ω) − V_Ω(s′) + ξ + η)
 
    with ``V_Ω(s′) = max_ω′ Q_Ω(s′, ω′)`` (``v_omega="max"``, the greedy policy of
    the paper and of the published code) or the ε-greedy expectation
    ``(1 − ε) max + ε · mean`` (``v_omega="policy"``, the exact ``V_Ω`` of the
    policy being run); ``ξ`` (``termination_reg``, default 0) is the margin that
-   favours longer options.  Skipped when ``s′`` is terminal or the episode is cut.
+   favours longer options (Bacon et al. 2017's termination regulariser).  ``η``
+   (``deliberation_cost``, default 0) is the deliberation cost of Harb, Bacon,
+   Klissarov & Precup 2018 ("When waiting is not an option: learning options with
+   a deliberation cost"): a cost ``η`` charged on each termination, so it enters
+   the critic's target through ``U`` (step 1) and the termination gradient as
+   ``A_Ω + η`` — the exact gradient of the objective with that switching cost
+   (:func:`~options.critic.theory.termination_gradient_theorem`).  ``ξ`` only
+   biases the termination update; ``η`` changes the objective itself.
+   Skipped when ``s′`` is terminal or the episode is cut.
 
 4. with probability ``β(s′, ω)`` (after its update) the option ends and a new one
    is drawn ε-greedily from ``Q_Ω(s′, ·)``.
@@ -73,6 +81,8 @@ class OptionCriticConfig:
     pushed to probability ≈ 1 by its positive ``Q_U`` and stays locked in
     (measured on the four rooms: 2.6× the optimal floor at episodes 900–1000,
     against 1.1× with the defaults; ``benchmarks/bench_option_critic.py``).
+    ``termination_reg`` (ξ) and ``deliberation_cost`` (η, ≥ 0) default to 0, the plain
+    option-critic; their update equations are in the module docstring.
     """
 
     n_options: int = 4
@@ -85,6 +95,7 @@ class OptionCriticConfig:
     baseline: bool = True
     v_omega: Literal["max", "policy"] = "max"
     termination_reg: float = 0.0
+    deliberation_cost: float = 0.0
     max_steps: int = 1000
     seed: int | None = None
 
@@ -287,6 +298,7 @@ class TabularOptionCritic(Learner):
         m, A = cfg.n_options, smp.n_actions
         gamma, lr_c, lr_i, lr_t = cfg.gamma, cfg.lr_critic, cfg.lr_intra, cfg.lr_term
         eps, temp, xi, max_steps = cfg.epsilon, cfg.temperature, cfg.termination_reg, cfg.max_steps
+        eta = cfg.deliberation_cost
         baseline, v_policy = cfg.baseline, cfg.v_omega == "policy"
         exp = math.exp
         qu, qo = self.q_u.tolist(), self.q_omega.tolist()
@@ -347,7 +359,7 @@ class TabularOptionCritic(Learner):
                         else:
                             b2 = beta[s2][o]
                             vmax = max(qs2)
-                            g = r + gamma * ((1.0 - b2) * qs2[o] + b2 * vmax)
+                            g = r + gamma * ((1.0 - b2) * qs2[o] + b2 * (vmax - eta))
                         qsa = qu[s][o]
                         qsa[a] += lr_c * (g - qsa[a])
                         qs = qo[s]
@@ -368,7 +380,7 @@ class TabularOptionCritic(Learner):
                         # 3. termination at s′
                         b2 = beta[s2][o]
                         v = vmax if not v_policy else (1.0 - eps) * vmax + eps * sum(qs2) / m
-                        adv = qs2[o] - v + xi
+                        adv = qs2[o] - v + xi + eta
                         if adv != 0.0:
                             vt[s2][o] -= lr_t * b2 * (1.0 - b2) * adv
                             b2 = 1.0 / (1.0 + exp(-vt[s2][o]))

@@ -13,8 +13,13 @@ terminal, else 1; ``π_Ω`` the policy over options):
 
     Q_Ω(s, ω)    = Σ_a π(a|s, ω) Q_U(s, ω, a)
     Q_U(s, ω, a) = r(s, a) + γ Σ_s′ P(s′|s, a) c(s′) U(ω, s′)
-    U(ω, s′)     = (1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) V_Ω(s′)
+    U(ω, s′)     = (1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) (V_Ω(s′) − η)
     V_Ω(s′)      = Σ_ω π_Ω(ω|s′) Q_Ω(s′, ω)
+
+with ``η ≥ 0`` the deliberation cost (Harb, Bacon, Klissarov & Precup 2018, "When
+waiting is not an option: learning options with a deliberation cost"): a cost ``η``
+charged on every option termination (the first choice of an episode is free);
+``η = 0`` is the plain option-critic.
 
 Gradient theorems (objective ``J = Σ_s0 d0(s0) V_Ω(s0)``):
 
@@ -24,8 +29,8 @@ Gradient theorems (objective ``J = Σ_s0 d0(s0) V_Ω(s0)``):
   ``x0(s, ω) = d0(s) π_Ω(ω|s)``, ``M`` the pair-to-pair transition matrix);
   for the Boltzmann policy ``∂π(a)/∂θ[s, ω, b] = π(a)(1[a = b] − π(b)) / T``.
 * termination gradient —
-  ``∂J/∂ϑ = −Σ_{s′,ω} μ_U(s′, ω) · ∂β(s′, ω)/∂ϑ · A_Ω(s′, ω)``,
-  ``A_Ω(s′, ω) = Q_Ω(s′, ω) − V_Ω(s′)``, with ``μ_U`` the discounted occupancy
+  ``∂J/∂ϑ = −Σ_{s′,ω} μ_U(s′, ω) · ∂β(s′, ω)/∂ϑ · (A_Ω(s′, ω) + η)``,
+  ``A_Ω(s′, ω) = Q_Ω(s′, ω) − V_Ω(s′)`` (values with the cost), with ``μ_U`` the discounted occupancy
   of *arrivals* in ``s′`` with ``ω`` still running (before its termination is
   drawn), ``μ_U = γ x1ᵀ(I − γN)⁻¹``, ``x1`` the distribution of ``(s1, ω0)``.
   For the sigmoid ``∂β/∂ϑ = β(1 − β)``.
@@ -48,6 +53,7 @@ from typing import Any
 import numpy as np
 
 from ..models import TabularMDP, min_expected_steps
+from .checks import check_deliberation_cost
 
 __all__ = [
     "ExactOptionValues", "boltzmann", "sigmoid", "exact_option_values", "exact_objective",
@@ -102,16 +108,21 @@ def _pair_matrix(mdp: TabularMDP, pi, beta, pi_omega) -> np.ndarray:
 
 
 def exact_option_values(mdp: TabularMDP, gamma: float, pi: np.ndarray, beta: np.ndarray,
-                        pi_omega: np.ndarray) -> ExactOptionValues:
-    """Solve the augmented chain ``Q_Ω = r_π + γ M Q_Ω`` exactly (module docstring)."""
+                        pi_omega: np.ndarray, deliberation_cost: float = 0.0) -> ExactOptionValues:
+    """Solve the augmented chain ``Q_Ω = r_π − γ η Σ_s′ P_π(s′|s, ω) c(s′) β(s′, ω) + γ M Q_Ω`` exactly
+    (module docstring; ``η`` = ``deliberation_cost``, the expected cost of the termination at ``s′``)."""
     pi, beta, pi_omega = (np.asarray(x, float) for x in (pi, beta, pi_omega))
     n, m, A = _check_policies(mdp, pi, beta, pi_omega)
+    eta = check_deliberation_cost(deliberation_cost)
     r = np.einsum("swa,sa->sw", pi, mdp.R)
+    if eta:
+        step = np.einsum("swa,sat->swt", pi, mdp.P) * (~mdp.terminal).astype(float)[None, None, :]
+        r -= gamma * eta * np.einsum("swt,tw->sw", step, beta)
     r[mdp.terminal] = 0.0
     M = _pair_matrix(mdp, pi, beta, pi_omega)
     q = np.linalg.solve(np.eye(n * m) - gamma * M, r.reshape(-1)).reshape(n, m)
     v = (pi_omega * q).sum(axis=1)
-    u = (1.0 - beta) * q + beta * v[:, None]
+    u = (1.0 - beta) * q + beta * (v[:, None] - eta)
     u[mdp.terminal] = 0.0
     q_u = mdp.R[:, None, :] + gamma * np.einsum("sat,tw->swa", mdp.P, u)
     q_u[mdp.terminal] = 0.0
@@ -126,17 +137,22 @@ def _start(mdp: TabularMDP, d0: np.ndarray | None) -> np.ndarray:
 
 
 def exact_objective(mdp: TabularMDP, gamma: float, theta: np.ndarray, vartheta: np.ndarray,
-                    pi_omega: np.ndarray, temperature: float, d0: np.ndarray | None = None) -> float:
-    """``J = Σ_s d0(s) V_Ω(s)`` for Boltzmann ``π = softmax(θ/T)`` and ``β = σ(ϑ)`` (d0 uniform by default)."""
-    vals = exact_option_values(mdp, gamma, boltzmann(theta, temperature), sigmoid(vartheta), pi_omega)
+                    pi_omega: np.ndarray, temperature: float, d0: np.ndarray | None = None,
+                    deliberation_cost: float = 0.0) -> float:
+    """``J = Σ_s d0(s) V_Ω(s)`` for Boltzmann ``π = softmax(θ/T)`` and ``β = σ(ϑ)`` (d0 uniform by default),
+    with the deliberation cost ``η`` charged on every termination."""
+    vals = exact_option_values(mdp, gamma, boltzmann(theta, temperature), sigmoid(vartheta), pi_omega,
+                               deliberation_cost)
     return float(_start(mdp, d0) @ vals.v)
 
 
 def policy_gradient_theorem(mdp: TabularMDP, gamma: float, theta: np.ndarray, vartheta: np.ndarray,
-                            pi_omega: np.ndarray, temperature: float, d0: np.ndarray | None = None) -> np.ndarray:
-    """``∂J/∂θ[s, ω, b] = μ(s, ω) π(b|s, ω) (Q_U(s, ω, b) − Q_Ω(s, ω)) / T`` from exact values and occupancies."""
+                            pi_omega: np.ndarray, temperature: float, d0: np.ndarray | None = None,
+                            deliberation_cost: float = 0.0) -> np.ndarray:
+    """``∂J/∂θ[s, ω, b] = μ(s, ω) π(b|s, ω) (Q_U(s, ω, b) − Q_Ω(s, ω)) / T`` from exact values (with the
+    deliberation cost ``η``) and occupancies."""
     pi, beta = boltzmann(theta, temperature), sigmoid(vartheta)
-    vals = exact_option_values(mdp, gamma, pi, beta, pi_omega)
+    vals = exact_option_values(mdp, gamma, pi, beta, pi_omega, deliberation_cost)
     n, m, _ = pi.shape
     x0 = (_start(mdp, d0)[:, None] * pi_omega).reshape(-1)
     M = _pair_matrix(mdp, pi, beta, pi_omega)
@@ -146,10 +162,12 @@ def policy_gradient_theorem(mdp: TabularMDP, gamma: float, theta: np.ndarray, va
 
 def termination_gradient_theorem(mdp: TabularMDP, gamma: float, theta: np.ndarray, vartheta: np.ndarray,
                                  pi_omega: np.ndarray, temperature: float,
-                                 d0: np.ndarray | None = None) -> np.ndarray:
-    """``∂J/∂ϑ[s′, ω] = −μ_U(s′, ω) β(1 − β)(s′, ω) (Q_Ω(s′, ω) − V_Ω(s′))`` (arrival occupancy ``μ_U``)."""
+                                 d0: np.ndarray | None = None, deliberation_cost: float = 0.0) -> np.ndarray:
+    """``∂J/∂ϑ[s′, ω] = −μ_U(s′, ω) β(1 − β)(s′, ω) (Q_Ω(s′, ω) − V_Ω(s′) + η)`` (arrival occupancy ``μ_U``,
+    values with the deliberation cost ``η``; Harb et al. 2018, the ``A + η`` of the termination gradient)."""
     pi, beta = boltzmann(theta, temperature), sigmoid(vartheta)
-    vals = exact_option_values(mdp, gamma, pi, beta, pi_omega)
+    eta = check_deliberation_cost(deliberation_cost)
+    vals = exact_option_values(mdp, gamma, pi, beta, pi_omega, eta)
     n, m, _ = pi.shape
     cont = (~mdp.terminal).astype(float)
     step = np.einsum("swa,sat->swt", pi, mdp.P) * cont[None, None, :]          # [s, ω̃, s′]
@@ -160,7 +178,7 @@ def termination_gradient_theorem(mdp: TabularMDP, gamma: float, theta: np.ndarra
     N[mdp.terminal] = 0.0
     x1 = np.einsum("s,sw,swt->tw", _start(mdp, d0), pi_omega, step).reshape(-1)
     mu_u = gamma * np.linalg.solve((np.eye(n * m) - gamma * N.reshape(n * m, n * m)).T, x1).reshape(n, m)
-    adv = vals.q_omega - vals.v[:, None]
+    adv = vals.q_omega - vals.v[:, None] + eta
     grad = -mu_u * beta * (1.0 - beta) * adv
     grad[mdp.terminal] = 0.0
     return grad
