@@ -59,10 +59,9 @@ plugins:
         python:
           paths: ["."]
           options:
+            extensions:
+              - docs/sphinx_roles.py:SphinxRoles
             docstring_style: google
-            docstring_options:
-              warn_unknown_params: false
-              warn_missing_types: false
             show_source: false
             show_root_heading: true
             show_root_full_path: true

@@ -71,7 +71,7 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
     """Execute ``option`` from ``obs`` until it terminates; see the module docstring.
 
     Args:
-        env: a gymnasium env positioned at ``obs``.
+        env (gymnasium.Env): a gymnasium env positioned at ``obs``.
         action: the label stored as the SMDP transition's action (default: the option).
         interrupt: ``obs -> bool`` checked whenever the option would continue;
             ``True`` stops it there (execution with interruption).

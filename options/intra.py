@@ -420,9 +420,12 @@ class SMDPModelLearner:
     """SMDP learning of option models from executed option transitions (module docstring).
 
     Args:
-        n_states, n_options: table sizes.
+        n_states: the number of states.
+        n_options: the number of options.
         init: ``bool[n_options, n_states]`` initiation sets (for planning), default everywhere.
-        alpha, power: step sizes ``alpha · n^(−power)``; the default ``1, 1`` is the sample average.
+        alpha: the step-size scale: ``α_n = alpha · n^(−power)`` at the ``n``-th update of an entry.
+        power: the step-size decay exponent; the default ``alpha = power = 1`` is the sample average.
+        names: the options' names (default ``"option 0"``, ``"option 1"``, ...).
     """
 
     def __init__(self, n_states: int, n_options: int, init: np.ndarray | None = None,

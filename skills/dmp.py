@@ -7,18 +7,15 @@ Equations (each dimension ``d`` separately; all dimensions share α, β, τ and 
     τ·ṡ = −α_s·s,   s(0) = 1,   α_s = −ln(s_end)              (canonical system: s(τ) = s_end)
     f(s) = Σ_i ψ_i(s)·w_i / Σ_i ψ_i(s),   ψ_i(s) = exp(−h_i·(s − c_i)²)
 
-* ``τ`` is the duration, ``g`` the goal, ``y0``/``ẏ0`` the start position and velocity
-  (``z(0) = τ·ẏ0``: a non-zero start velocity is honoured), ``β = α/4`` by default
-  (critically damped).
-* The centres ``c_i = exp(−α_s·i/(n_basis − 1))`` are spaced evenly in time over
-  ``[0, τ]`` (hence in phase from 1 to ``s_end``); the widths put ψ at 1/2 at the
-  neighbouring centre: ``h_i = ln 2 / (c_{i+1} − c_i)²`` (the last one copies its
-  neighbour).
-* The forcing term is **not** scaled by ``(g − y0)``: that factor (Ijspeert's original
-  form, pydmps) makes the fitted weights explode when the start equals the goal in a
-  dimension.  Here ``s·f(s)`` is an acceleration term in absolute units (τ²·m/s²); a
-  goal change moves the attractor and keeps the learned shape, and since ``s → 0`` the
-  system converges to any goal.
+* ``τ`` is the duration, ``g`` the goal, ``y0``/``ẏ0`` the start position and velocity (``z(0) = τ·ẏ0``:
+  a non-zero start velocity is honoured), ``β = α/4`` by default (critically damped).
+* The centres ``c_i = exp(−α_s·i/(n_basis − 1))`` are spaced evenly in time over ``[0, τ]`` (hence in
+  phase from 1 to ``s_end``); the widths put ψ at 1/2 at the neighbouring centre:
+  ``h_i = ln 2 / (c_{i+1} − c_i)²`` (the last one copies its neighbour).
+* The forcing term is **not** scaled by ``(g − y0)``: that factor (Ijspeert's original form, pydmps)
+  makes the fitted weights explode when the start equals the goal in a dimension.  Here ``s·f(s)``
+  is an acceleration term in absolute units (τ²·m/s²); a goal change moves the attractor and keeps
+  the learned shape, and since ``s → 0`` the system converges to any goal.
   By linearity a goal change ``Δg`` adds exactly ``Δg·(1 − (1 + λt)·e^{−λt})``, ``λ = α/2τ``,
   to the rollout: the demonstrated shape, shifted smoothly.
 * ``goal_scaling=True`` instead stretches the shape with the goal, per dimension, with a
@@ -80,17 +77,21 @@ class DMP(Skill):
         n_basis: radial basis functions (weights) per dimension.
         duration: τ, the movement time (s).
         dt: sample / control step (s); rollouts are sampled at ``t_k = k·dt``.
-        alpha, beta: spring-damper gains (``beta`` defaults to ``alpha/4``, critical damping).
+        alpha: the gain α (damping α, stiffness α·β).
+        beta: the gain β (default ``alpha/4``, critical damping).
         s_end: the phase at ``t = τ`` (``α_s = −ln s_end``).
-        start, goal, start_velocity: ``y0``, ``g``, ``ẏ0`` (scalars broadcast).
-        kp, kd, feedforward: tracking gains and the feed-forward mass of :meth:`act`.
-        control: ``"force"`` (PD + feed-forward) or ``"velocity"`` (velocity command; ``kd`` and
-            ``feedforward`` unused).  action_scale: the command is divided by it (e.g. the
-            world's ``max_force`` or ``max_speed`` for actions in [−1, 1]).  action_limit: clip
-            each command component to ``±action_limit`` (``None``: no clip).
-        goal_scaling: scale the forcing per dimension with the goal (see the module doc);
-            ``amplitude`` (default ``goal − start``) and ``floor`` (default 10% of its largest
-            entry) are ``A`` and ``φ``; :meth:`imitate` sets both from the demonstrations.
+        start: ``y0`` (a scalar broadcasts, as do ``goal`` and ``start_velocity``).
+        goal: ``g``.
+        start_velocity: ``ẏ0``.
+        kp: the tracking gain ``k_p`` of :meth:`act`.
+        kd: the tracking gain ``k_d``.
+        feedforward: the feed-forward mass ``m_ff``.
+        control: ``"force"`` (PD + feed-forward) or ``"velocity"`` (``kd``, ``feedforward`` unused).
+        action_scale: divides the command (e.g. the world's ``max_force`` or ``max_speed``: actions in [−1, 1]).
+        action_limit: clip each command component to ``±action_limit`` (``None``: no clip).
+        goal_scaling: scale the forcing per dimension with the goal (module doc).
+        amplitude: ``A`` (default ``goal − start``); :meth:`imitate` sets it from the demonstrations.
+        floor: ``φ`` (default 10% of the largest entry of ``A``); :meth:`imitate` sets it too.
     """
 
     kind: ClassVar[str] = "dmp"
@@ -280,10 +281,9 @@ class DMP(Skill):
     def param_scale(self) -> np.ndarray:
         """Per-weight noise scale ``1/rms_t(Φ[:, i])`` on the rollout grid.
 
-        A change of ``σ·scale_i`` in weight ``i`` moves the trajectory by ``σ`` (RMS over
-        time, position units): equal noise in every weight's *effect*, whose raw size
-        differs by orders of magnitude between early and late basis functions.  With goal
-        scaling the effect is further multiplied by the gain ``k_d`` of the current goal.
+        A change of ``σ·scale_i`` in weight ``i`` moves the trajectory by ``σ`` (RMS over time, position
+        units): equal noise in every weight's *effect*, whose raw size differs by orders of magnitude
+        between early and late basis functions (with goal scaling, times the current goal's ``k_d``).
         """
         rms = np.sqrt(np.mean(self.maps().phi_y ** 2, axis=0))
         return np.tile(1.0 / rms, self.n_dims)

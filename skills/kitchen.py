@@ -255,8 +255,10 @@ class KitchenSkill(Skill):
         n_blocks: blocks in the world.
         gripper: whether the world has the gripper (a third action component and the held flag).
         layout: the map's text (``str(layout)``), for routing.
-        params: the flat gains (defaults: :attr:`DEFAULTS`).
-        max_speed, radius, block_size: the world's agent speed cap, agent radius and block side.
+        params (np.ndarray | None): the flat gains, any float sequence (defaults: :attr:`DEFAULTS`).
+        max_speed: the world's agent speed cap.
+        radius: the agent's radius.
+        block_size: the side of a block.
     """
 
     kind: ClassVar[str] = "skill.kitchen"
