@@ -102,3 +102,10 @@ def seed_summary(values, peer_values=None, *, higher_is_better: bool = True, cap
     out.update(probability_of_improvement=round(poi.point, 4), probability_of_improvement_low=round(poi.low, 4),
                probability_of_improvement_high=round(poi.high, 4))
     return out
+
+
+def per_seed(values) -> dict:
+    """Per-seed values for a benchmark's printed report: ``per_seed``, their ``median`` (a figure's headline
+    value where it is defined as the median over seeds) and the :func:`seed_summary` keys."""
+    x = [float(v) for v in values]
+    return {"per_seed": x, "median": float(np.median(x)), **seed_summary(x)}

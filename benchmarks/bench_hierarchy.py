@@ -1,4 +1,4 @@
-"""Hierarchy vs flat deep RL on the pymunk worlds: skills as options + a learned high level, beside flat PPO.
+"""Hierarchy vs flat deep RL on the pymunk worlds: skills as options + a learned high level, beside flat PPO and SAC.
 
 One function per task (``fourrooms`` here; ``kitchen`` from ``benchmarks/_kitchen_tasks.py``), each
 printing a human-readable report and its JSON figure lines:
@@ -6,29 +6,40 @@ printing a human-readable report and its JSON figure lines:
 * ``fourrooms_success`` — continuous four rooms (random start, goal G1 = the east
   hallway, 500-step episodes): greedy success of SMDP Q-learning over the eight
   shipped DMP hallway options after 100 high-level episodes, median over seeds;
-  peer: flat PPO (stable-baselines3, ``MlpPolicy``, default hyper-parameters) on
-  the primitive velocity actions of the same env, same sparse reward.
-* ``fourrooms_flat_ppo_success`` — the same PPO figure with the hierarchy as its peer.
+  peer: flat PPO on the primitive velocity actions of the same env, same sparse reward.
+* ``fourrooms_flat_ppo_success`` and ``fourrooms_flat_sac_success`` — flat PPO (Schulman et al., 2017, "Proximal
+  Policy Optimization Algorithms") and SAC (Haarnoja et al., 2018, "Soft Actor-Critic: Off-Policy Maximum
+  Entropy Deep Reinforcement Learning with a Stochastic Actor"), stable-baselines3 ``MlpPolicy`` with default hyper-parameters
+  (:func:`skillworks.baselines.flat_success`), greedy success over 30 episodes per seed, median over
+  seeds, with the hierarchy as their peer.
+* the kitchen's ``kitchen3_success``, ``kitchen3_flat_ppo_success`` and ``kitchen_hierarchy_flat_sac_success``
+  (``benchmarks/_kitchen_tasks.py``).
 
-The hierarchical agent's primitive steps are its skill training (every ES rollout
-step, from ``skills/trained/four_rooms/dmp.json``) plus its high-level learning
-episodes (≈ 96k + 5k).  The fair PPO budget is 10× that (≈ 1M steps per seed);
-it is run with ``--full``.  By default PPO gets 10× the steps of the
-*imitation-only* hierarchy (DMPs fitted to planner demonstrations — no env step,
-no ES — and SMDP Q-learning; ≈ 5k steps, so ≈ 50k for PPO), reported beside it:
-for that variant the default comparison is the fair one; the full pipeline's
-fair budget would take ≈ 30 min per seed at the ≈ 550 PPO steps/s of two shared
-cores (``--ppo-steps N`` sets any budget).  Both budgets are printed and
-written into the JSON lines (``budget_steps=`` in the ``unit``/``peer`` fields;
-``emit`` takes no extra keys).
+**One budget rule for every task** (:func:`skillworks.baselines.flat_budget`).  The hierarchy's
+primitive steps are its skill training (every ES rollout step, recorded with the shipped skills) plus
+its high-level learning episodes (evaluation not counted).  With ``--full`` each flat learner gets
+10× that whole pipeline (four rooms ≈ 1.15M steps per seed, kitchen ≈ 345k).  By default it gets 10×
+the high-level steps alone — the skills counted as given, as the imitation-only four-room hierarchy
+(DMPs fitted to planner demonstrations: no env step for its skills, success also 1.00) shows they can
+be (four rooms ≈ 50k, kitchen ≈ 200k).  ``--flat-steps N`` fixes any budget (a smoke run); ``--algos ppo``
+drops SAC, whose default hyper-parameters take one gradient step per env step (≈ 10–100 steps/s on one
+core, against ≈ 80–550 for PPO; the low ends on two cores shared by many processes).  Every figure
+line carries both budgets in primitive steps (``hierarchy_steps``, ``skill_steps``, ``high_level_steps``,
+``flat_steps``, ``factor``, ``budget_rule``) and its per-seed scores summarised: the headline ``value`` is
+the median over seeds; ``iqm`` [``iqm_low``, ``iqm_high``] are the interquartile mean and its 95 %
+stratified bootstrap interval, beside the peer's and the probability of improvement
+(``benchmarks/_report.py``'s ``seed_summary``; Agarwal et al., 2021, "Deep Reinforcement Learning at the
+Edge of the Statistical Precipice").
 
-Run ``python benchmarks/bench_hierarchy.py`` (``--seeds``, ``--ppo-steps``, ``--full``, ``--tasks``).
-Each task function takes ``seeds``, ``ppo_steps``, ``full`` and ``workers`` and returns its JSON lines.
+Run ``python benchmarks/bench_hierarchy.py`` (``--seeds``, ``--flat-steps``, ``--full``, ``--algos``,
+``--tasks``).  Each task function takes ``seeds``, ``flat_steps``, ``full``, ``algos`` and ``workers`` and
+returns its JSON lines.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import os
 import sys
 import time
@@ -38,58 +49,24 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks._report import emit  # noqa: E402
-from skillworks.processes import process_pool  # noqa: E402
+from benchmarks._report import emit, per_seed, seed_summary  # noqa: E402
+from skillworks.baselines import ALGOS, flat_budget, flat_seeds  # noqa: E402
 
-
-# ---------------------------------------------------------------- flat PPO
-def _ppo_run(args: tuple) -> dict:
-    """Train PPO on the four rooms for ``steps`` primitive steps; greedy success over ``n_eval`` episodes."""
-    seed, steps, n_eval, max_episode_steps, start = args
-    import torch
-    from stable_baselines3 import PPO
-
-    from worlds.four_rooms import FourRoomsEnv
-
-    torch.set_num_threads(1)
-    t0 = time.perf_counter()
-    env = FourRoomsEnv(max_episode_steps=max_episode_steps, start=start)
-    model = PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0)
-    model.learn(steps)
-    train_s = time.perf_counter() - t0
-    envs = [FourRoomsEnv(max_episode_steps=max_episode_steps, start=start) for _ in range(n_eval)]
-    obs = np.stack([e.reset(seed=100_000 + seed * 1000 + i)[0] for i, e in enumerate(envs)])
-    live = np.ones(n_eval, bool)
-    wins = np.zeros(n_eval, bool)
-    while live.any():                      # all evaluation episodes at once: one forward pass per step
-        actions, _ = model.predict(obs, deterministic=True)
-        for i in np.flatnonzero(live):
-            obs[i], r, term, trunc, _ = envs[i].step(actions[i])
-            if term or trunc:
-                live[i] = False
-                wins[i] = term
-    return {"seed": seed, "success": float(wins.mean()), "steps": steps, "train_s": train_s}
-
-
-def flat_ppo(seeds: list[int], steps: int, n_eval: int, max_episode_steps: int, workers: int,
-             start=None) -> list[dict]:
-    jobs = [(s, steps, n_eval, max_episode_steps, start) for s in seeds]
-    if workers > 1:
-        with process_pool(workers) as pool:  # workers end with this process (skillworks.processes)
-            return list(pool.map(_ppo_run, jobs))
-    return [_ppo_run(j) for j in jobs]
+NAMES = {"ppo": "PPO", "sac": "SAC"}
 
 
 # ---------------------------------------------------------------- the four rooms
-def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, ppo_steps: int | None = None,
-              full: bool = False, ppo_eval: int = 30, workers: int = 2, start: str = "random") -> list[dict]:
-    """Hierarchy (shipped DMP skills + SMDP Q-learning) vs flat PPO on the continuous four rooms.
+def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, flat_steps: int | None = None,
+              full: bool = False, algos: tuple[str, ...] = ALGOS, flat_eval: int = 30, workers: int = 2,
+              start: str = "random") -> list[dict]:
+    """Hierarchy (shipped DMP skills + SMDP Q-learning) vs flat PPO and SAC on the continuous four rooms.
 
     ``start="corner"`` starts every episode in the paper's upper-left corner instead of a random cell;
-    its figures are named ``fourrooms_corner_success`` and ``fourrooms_corner_flat_ppo_success``.
+    its figures are named ``fourrooms_corner_success``, ``fourrooms_corner_flat_ppo_success``, ....
     """
     from skills.hallway import load_hallway_skills
     from skillworks.experiments.hallway_continuous import STARTS, ContinuousConfig, learn_and_evaluate, make_options
+    from worlds.four_rooms import FourRoomsEnv
 
     lines = []
     tag = "fourrooms" if start == "random" else f"fourrooms_{start}"
@@ -127,39 +104,45 @@ def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, ppo
           f"{imit_success.round(3).tolist()} (median {np.median(imit_success):.3f}); steps {imit_total}; "
           f"10x = {10 * imit_total}")
     hier = per_kind["dmp"]
-    fair = 10 * hier["total"]
-    budget = fair if full else (10 * imit_total if ppo_steps is None else min(fair, ppo_steps))
-    t0 = time.perf_counter()
-    ppo = flat_ppo(list(range(seeds)), budget, ppo_eval, 500, workers, STARTS[start])
-    ppo_success = np.array([r["success"] for r in ppo])
-    print(f"flat PPO: {budget} primitive steps per seed (fair budget 10× = {fair}"
-          f"{'' if budget == fair else ', not run: pass --full'}); greedy success over {ppo_eval} episodes per seed "
-          f"{ppo_success.round(3).tolist()} (median {np.median(ppo_success):.3f})  [{time.perf_counter() - t0:.1f} s; "
-          f"training {np.mean([r['train_s'] for r in ppo]):.0f} s per seed]")
-    ours, theirs = float(np.median(hier["success"])), float(np.median(ppo_success))
-    print(f"side by side: hierarchy {ours:.3f} after {hier['total']} primitive steps | "
-          f"flat PPO {theirs:.3f} after {budget} primitive steps")
-    if budget >= 10 * imit_total:
-        print(f"  PPO's {budget} steps are ≥ 10× the {imit_total} steps of the imitation-only hierarchy "
-              f"(success {np.median(imit_success):.3f}): the fair comparison for that variant")
-    lines.append(emit(f"{tag}_success", ours,
-                      f"fraction of {eval_episodes} greedy episodes reaching the goal, median of {seeds} seeds, "
-                      f"after {episodes} high-level episodes; budget_steps={hier['total']} "
-                      f"(skill training {hier['skill_steps']} + high level {int(np.median(hier['learn_steps']))})",
-                      f"flat PPO (stable-baselines3), budget_steps={budget} (10x of the full pipeline = {fair}; "
-                      f"10x of the imitation-only hierarchy = {10 * imit_total})", theirs,
-                      ours / theirs if theirs > 0 else None, budget_steps=hier["total"], peer_budget_steps=budget))
-    lines.append(emit(f"{tag}_flat_ppo_success", theirs,
-                      f"fraction of {ppo_eval} greedy episodes reaching the goal, median of {seeds} seeds; "
-                      f"budget_steps={budget} (10x of the full pipeline = {fair}; 10x of the imitation-only "
-                      f"hierarchy = {10 * imit_total}, whose success is {np.median(imit_success):.3f})",
-                      f"hierarchy (DMP hallway options + SMDP Q-learning), budget_steps={hier['total']}", ours,
-                      theirs / ours if ours > 0 else None, budget_steps=budget, peer_budget_steps=hier["total"]))
+    high_level = int(np.median(hier["learn_steps"]))
+    steps, keys = flat_budget(hier["skill_steps"], high_level, full, flat_steps)
+    make_env = functools.partial(FourRoomsEnv, max_episode_steps=500, start=STARTS[start])
+    ours = per_seed(hier["success"])
+    flat = {}
+    for algo in algos:
+        t0 = time.perf_counter()
+        runs = flat_seeds(make_env, algo, steps, list(range(seeds)), flat_eval, 100_000, workers=workers)
+        flat[algo] = per_seed([r["success"] for r in runs])
+        print(f"flat {NAMES[algo]}: {steps} primitive steps per seed ({keys['budget_rule']}; 10x the full pipeline "
+              f"= {10 * hier['total']}); greedy success over {flat_eval} episodes per seed "
+              f"{np.round(flat[algo]['per_seed'], 3).tolist()} (median {flat[algo]['median']:.3f}, IQM "
+              f"{flat[algo]['iqm']:.3f} [{flat[algo]['iqm_low']:.3f}, {flat[algo]['iqm_high']:.3f}])  "
+              f"[{time.perf_counter() - t0:.1f} s; training {np.mean([r['train_s'] for r in runs]):.0f} s per seed]")
+    print(f"side by side: hierarchy {ours['median']:.3f} after {hier['total']} primitive steps | "
+          + " | ".join(f"flat {NAMES[a]} {flat[a]['median']:.3f}" for a in algos) + f" after {steps} primitive steps"
+          + f" | imitation-only hierarchy {np.median(imit_success):.3f} after {imit_total}")
+    what = (f"after {episodes} high-level episodes; hierarchy = DMP hallway options (ES-trained) + SMDP "
+            f"Q-learning, the imitation-only variant scoring {np.median(imit_success):.3f} after {imit_total} steps")
+    peer = algos[0] if algos else None
+    lines.append(emit(f"{tag}_success", ours["median"],
+                      f"fraction of {eval_episodes} greedy episodes reaching the goal, median of {seeds} seeds, {what}",
+                      f"flat {NAMES[peer]} (stable-baselines3)" if peer else None,
+                      flat[peer]["median"] if peer else None,
+                      ours["median"] / flat[peer]["median"] if peer and flat[peer]["median"] > 0 else None,
+                      **keys, **seed_summary(hier["success"], flat[peer]["per_seed"] if peer else None)))
+    for algo in algos:
+        theirs = flat[algo]["median"]
+        lines.append(emit(f"{tag}_flat_{algo}_success", theirs,
+                          f"fraction of {flat_eval} greedy episodes reaching the goal, median of {seeds} seeds; flat "
+                          f"{NAMES[algo]} (stable-baselines3 MlpPolicy, defaults), {steps} primitive steps per seed",
+                          f"hierarchy, {what}", ours["median"], theirs / ours["median"] if ours["median"] > 0 else None,
+                          **keys, **seed_summary(flat[algo]["per_seed"], hier["success"])))
     return lines
 
 
 def kitchen(**kwargs) -> list[dict]:
-    """The kitchen half (``benchmarks/_kitchen_tasks.py``): ``kitchen3_success``, ``kitchen3_flat_ppo_success``."""
+    """The kitchen half (``benchmarks/_kitchen_tasks.py``): ``kitchen3_success``, ``kitchen3_flat_ppo_success``,
+    ``kitchen_hierarchy_flat_sac_success``."""
     from benchmarks._kitchen_tasks import kitchen as run_kitchen
 
     return run_kitchen(**kwargs)
@@ -172,20 +155,21 @@ def main(argv: list[str] | None = None) -> list[dict]:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--tasks", nargs="+", default=list(TASKS), choices=list(TASKS))
     p.add_argument("--seeds", type=int, default=5)
-    p.add_argument("--ppo-steps", type=int, default=None,
-                   help="PPO primitive steps per seed (default: each task's own; four rooms: 10× the "
-                        "imitation-only hierarchy's steps)")
-    p.add_argument("--full", action="store_true", help="give PPO the fair budget: 10× the hierarchy's steps")
+    p.add_argument("--flat-steps", "--ppo-steps", dest="flat_steps", type=int, default=None,
+                   help="flat learners' primitive steps per seed (default: the budget rule of the docstring)")
+    p.add_argument("--full", action="store_true",
+                   help="flat budget = 10x the whole hierarchy pipeline (skill training + high level)")
+    p.add_argument("--algos", nargs="+", default=list(ALGOS), choices=list(ALGOS), help="flat learners")
     p.add_argument("--start", default="random", choices=["random", "corner"],
                    help="four rooms: random starts (the README's figures) or the paper's corner")
-    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes for PPO seeds")
+    p.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="processes for the flat seeds")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
     lines = []
     for name in args.tasks:
         extra = {"start": args.start} if name == "fourrooms" else {}
-        lines += TASKS[name](seeds=args.seeds, ppo_steps=args.ppo_steps, full=args.full, workers=args.workers,
-                             **extra)
+        lines += TASKS[name](seeds=args.seeds, flat_steps=args.flat_steps, full=args.full, algos=tuple(args.algos),
+                             workers=args.workers, **extra)
     print(f"total {time.perf_counter() - t0:.0f} s")
     return lines
 
