@@ -15,18 +15,29 @@ machine slows both sides alike rather than whichever runs while it peaks):
   until the greedy policy's exact expected steps from the start are ≤ 1.1 × the optimal
   expected steps (:func:`skillworks.experiments.hallway.episodes_to_near_optimal`).  Peer: simpleoptions'
   median of 3 episodes as recorded on this kind of machine (not re-run here).  Ratio = ours / peer.
-* ``hallway_replication_seconds`` — wall time of ``skillworks hallway`` on its defaults
-  (planning + 30 seeds × 6 learning runs on 2 worker processes).  No peer.
+* ``hallway_replication_seconds`` — wall time of the learning runs of the hallway replication
+  (SMDP Q-learning, goals G1 and G2 × option sets A, H, A+H × 30 seeds × 1000 episodes) on the
+  vectorised path (:func:`skillworks.experiments.hallway.learning_runs`, all 180 runs at once in one
+  process).  Peer: the per-seed path, the same 180 runs of
+  :func:`~skillworks.experiments.hallway.learning_run` on 2 worker processes, run right after it in
+  this process.  Ratio = ours / peer.  Extra keys: both CPU times (this process and its waited-for
+  workers, ``os.times``: on a loaded machine the honest comparison), whether every run's steps per
+  episode are identical on both paths, and ``full_run_s``, the wall time of ``skillworks hallway`` on
+  its defaults (planning, metrics, plots; now vectorised).
+* ``hallway_vectorised_speedup`` — per-seed seconds / vectorised seconds of the same two
+  measurements (wall), with the CPU-time ratio beside it.  Peer value: the per-seed seconds.
 
 The two runs alternate (ours, peer, ours, peer, …) so both see the same machine load.
 Add further figures as one function each and call them from :func:`main`.
 
-Usage: ``python benchmarks/bench_gridworld.py`` (no arguments).
+Usage: ``python benchmarks/bench_gridworld.py`` (every figure) or ``python benchmarks/bench_gridworld.py
+hallway`` (the two hallway figures only).
 """
 
 from __future__ import annotations
 
 import os
+import sys
 import time
 from collections.abc import Callable
 from importlib.metadata import version
@@ -163,22 +174,57 @@ def smdp_q_g1_episodes(seeds: int = Q_SEEDS) -> float:
     return median
 
 
-def hallway_replication_seconds() -> float:
-    """Figure ``hallway_replication_seconds``: wall time of the hallway example on its defaults."""
+def _cpu_seconds() -> float:
+    """CPU seconds of this process and of its children that have been waited for."""
+    t = os.times()
+    return t.user + t.system + t.children_user + t.children_system
+
+
+def _per_seed_run(job: tuple[str, str, int]) -> np.ndarray:
+    """One run of the per-seed path (a worker's job)."""
+    from skillworks.experiments.hallway import HallwayConfig, learning_run
+
+    return learning_run(HallwayConfig(), *job)
+
+
+def hallway_replication_seconds(workers: int = 2) -> tuple[float, float]:
+    """Figures ``hallway_replication_seconds`` and ``hallway_vectorised_speedup``: the 180 learning runs of the
+    replication, vectorised and per seed, side by side; returns both wall times."""
     import tempfile
 
-    from skillworks.experiments.hallway import HallwayConfig, run
+    from skillworks.experiments.hallway import HallwayConfig, learning_runs, run
+    from skillworks.processes import process_pool
 
+    config = HallwayConfig()
+    jobs = [(g, o, config.seed + i) for g in config.goals for o in config.option_sets for i in range(config.seeds)]
+    cpu0, t0 = _cpu_seconds(), time.perf_counter()
+    vectorised = learning_runs(config, jobs)
+    ours, ours_cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+    cpu0, t0 = _cpu_seconds(), time.perf_counter()
+    with process_pool(workers) as pool:
+        per_seed = list(pool.map(_per_seed_run, jobs))
+    peer, peer_cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
+    identical = all(np.array_equal(a, b) for a, b in zip(vectorised, per_seed))
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         run(HallwayConfig(), tmp, progress=False)
-        seconds = time.perf_counter() - t0
-    print(f"hallway replication (defaults: planning + 30 seeds x 2 goals x 3 option sets, 2 workers): {seconds:.1f} s")
-    emit("hallway_replication_seconds", seconds, "s")
-    return seconds
+        full = time.perf_counter() - t0
+    print(f"hallway replication, SMDP Q-learning, {len(jobs)} runs x {config.episodes} episodes:")
+    print(f"  vectorised (1 process)        {ours:6.1f} s wall  {ours_cpu:6.1f} s CPU")
+    print(f"  per-seed ({workers} workers)         {peer:6.1f} s wall  {peer_cpu:6.1f} s CPU"
+          f"   speedup {peer / ours:.1f}x wall, {peer_cpu / ours_cpu:.1f}x CPU; identical steps: {identical}")
+    print(f"  skillworks hallway on its defaults (planning, metrics, plots): {full:.1f} s")
+    emit("hallway_replication_seconds", ours, "s", "per-seed path", peer, ours / peer, cpu_s=ours_cpu,
+         peer_cpu_s=peer_cpu, identical=identical, runs=len(jobs), full_run_s=full)
+    emit("hallway_vectorised_speedup", peer / ours, "x", "per-seed path", peer, None, cpu_speedup=peer_cpu / ours_cpu,
+         vectorised_s=ours, identical=identical)
+    return ours, peer
 
 
 def main() -> None:
+    if sys.argv[1:] == ["hallway"]:
+        hallway_replication_seconds()
+        return
     actions = np.random.default_rng(0).integers(0, 4, STEPS).tolist()
     peer_run = _peer_single(actions)
     if peer_run is None:

@@ -36,6 +36,7 @@ import numpy as np
 import tyro
 from tqdm.auto import tqdm
 
+from options.batched_learners import BatchedConfig, TabularRun, learn_runs
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
 from options.hallway import hallway_options
@@ -87,7 +88,11 @@ class HallwayConfig:
     pg_alpha: float = 0.1
     """Step size of the policy-gradient learner."""
     workers: int = 2
-    """Worker processes."""
+    """Worker processes (of the per-seed path)."""
+    vectorised: bool = True
+    """Q-learning and SARSA: every (goal, option set, seed) run at once in numpy
+    (:mod:`options.batched_learners`), the same steps per episode as the per-seed path, seed for seed;
+    ``False``: one run per seed on ``workers`` processes."""
     planning: bool = True
     """Part (a), planning by SMDP value iteration."""
     plots: bool = True
@@ -155,6 +160,19 @@ def learning_run(config: HallwayConfig, goal: str, option_set: str, seed: int) -
     return np.array([h["steps"] for h in learner.episode_stats], dtype=np.int64)
 
 
+def learning_runs(config: HallwayConfig, jobs: list[tuple[str, str, int]]) -> list[np.ndarray]:
+    """Steps per episode of every ``(goal, option set, seed)`` job, learnt together
+    (:func:`options.batched_learners.learn_runs`): the numbers :func:`learning_run` gives, job by job."""
+    if config.learner not in ("q-learning", "sarsa"):
+        raise ValueError(f"the vectorised path runs q-learning and sarsa, not {config.learner!r}")
+    worlds = {g: GridWorld(goal=GOALS[g], start=START, slip=config.slip) for g in {g for g, _, _ in jobs}}
+    sets = {o: make_options(o, next(iter(worlds.values())).n_cells) for o in {o for _, o, _ in jobs}}
+    runs = [TabularRun(worlds[g], sets[o], seed) for g, o, seed in jobs]
+    batched = BatchedConfig(learner=config.learner, episodes=config.episodes, gamma=config.gamma,
+                            alpha=config.alpha, epsilon=config.epsilon, max_steps=config.max_steps)
+    return list(learn_runs(runs, batched).steps)
+
+
 def episodes_to_near_optimal(seed: int, config: HallwayConfig | None = None, goal: str = "G1",
                              option_set: str = "H", slip: float = 0.0, tolerance: float = 1.1,
                              max_episodes: int = 200) -> int | None:
@@ -214,11 +232,16 @@ def _run(config: HallwayConfig, run_dir: Path, folder: RunFolder, progress: bool
     jobs = [(config, g, o, config.seed + i) for g in config.goals for o in config.option_sets
             for i in range(config.seeds) if (g, o, config.seed + i) not in done]
     bar = tqdm(total=len(jobs), desc="SMDP Q-learning runs", disable=not progress)
-    with process_pool(config.workers) if config.workers > 1 else _Inline() as pool:  # workers end with us
-        for goal, option_set, seed, steps in pool.map(_job, jobs):
-            folder.log_many([{"goal": goal, "options": option_set, "seed": seed, "episode": e, "steps": int(s)}
-                             for e, s in enumerate(steps)])
-            bar.update()
+    if jobs and config.vectorised and config.learner != "policy-gradient":
+        keys = [j[1:] for j in jobs]
+        folder.log_many([row for (goal, option_set, seed), steps in zip(keys, learning_runs(config, keys))
+                         for row in _rows(goal, option_set, seed, steps)])       # one write for every run
+        bar.update(len(jobs))
+    else:
+        with process_pool(config.workers) if config.workers > 1 else _Inline() as pool:  # workers end with us
+            for goal, option_set, seed, steps in pool.map(_job, jobs):
+                folder.log_many(_rows(goal, option_set, seed, steps))
+                bar.update()
     bar.close()
 
     per_run = curves(folder.rows(), config)
@@ -236,6 +259,11 @@ def _run(config: HallwayConfig, run_dir: Path, folder: RunFolder, progress: bool
     (run_dir / "summary.md").write_text(_summary_text(summary, table), encoding="utf-8")
     summary["seconds"] = time.perf_counter() - t0
     return summary
+
+
+def _rows(goal: str, option_set: str, seed: int, steps: np.ndarray) -> list[dict]:
+    return [{"goal": goal, "options": option_set, "seed": seed, "episode": e, "steps": int(s)}
+            for e, s in enumerate(steps)]
 
 
 def curves(rows: list[dict], config: HallwayConfig) -> dict[tuple[str, str], np.ndarray]:
