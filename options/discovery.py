@@ -31,6 +31,15 @@ Methods (:data:`METHODS`, :func:`discover`):
 4. ``"sr"`` (Machado, Rosenbaum, Guo, Liu, Tesauro & Campbell 2018, "Eigenoption
    Discovery through the Deep Successor Representation") — see :func:`sr_options`.
 
+**Initiation near the subgoal** (:func:`limit_initiation`, ``discover(..., radius=ρ)``): an
+option may start only where its expected duration under the goal-free dynamics is at most
+``ρ`` steps, the basin of its subgoal.  Options that may start almost anywhere pull every
+random decision toward their few subgoals and trap first episodes far from a goal that is not
+on their way (Jong, Hester & Stone 2008, "The utility of temporal abstraction in reinforcement
+learning"); Machado et al. (2017) likewise stop an eigenoption where its eigenpurpose value is
+≤ 0.  :func:`cover_statistics` measures what options add to exploration on the graph: the
+expected hitting times of the random walk by one linear solve.
+
 Eigenvectors are computed densely (``numpy.linalg.eigh``, O(n³)), which suits worlds
 of up to a few thousand states.  Each eigenvector's sign is fixed so that its entry of
 largest magnitude (the lowest index among ties) is positive, so results are a
@@ -69,6 +78,10 @@ __all__ = [
     "sr_eigenvectors",
     "sr_options",
     "betweenness_options",
+    "expected_durations",
+    "limit_initiation",
+    "hitting_times",
+    "cover_statistics",
     "discover",
 ]
 
@@ -443,6 +456,95 @@ def betweenness_options(dynamics: Dynamics, world: World, k: int = 4, suppress: 
     return discover_options(P, graph, k, suppress, subgoal_gamma, exclude)[1]
 
 
+# ---------------------------------------------------------------- initiation and cover time
+def expected_durations(dynamics: Dynamics, option: TabularOption) -> np.ndarray:
+    """``d[s]``: expected primitive steps until ``option`` stops when started in ``s`` (``inf`` if never).
+
+    ``d = 1 + P_π C d`` with ``C = diag(1 − β)`` (the option's model with reward 1 per step and
+    γ = 1, Sutton, Precup & Singh 1999, eq. 6), solved over the states from which the option
+    stops with probability 1; ``inf`` where it may run forever or reach a state with no action
+    (its own target, for a point option).
+    """
+    P = _dynamics(dynamics)
+    if not isinstance(option, TabularOption):
+        raise TypeError(f"option must be a TabularOption, got {type(option).__name__}")
+    n = P.shape[0]
+    if option.n_states != n:
+        raise ValueError(f"option {option.name!r} has {option.n_states} states, the dynamics {n}")
+    pi = option.action_probs(P.shape[1])
+    M = np.einsum("sa,sat->st", pi, P) * (1.0 - option.beta)[None, :]
+    stuck = pi.sum(axis=1) == 0                            # no action: the option cannot run on
+    M[stuck] = 0.0
+    ends = (1.0 - M.sum(axis=1) > 1e-12) & ~stuck
+    edge = M > 1e-15
+    doomed = ~_closure(ends, edge)                         # states that can never stop
+    finite = ~_closure(doomed, edge)                       # states that never risk a doomed one
+    d = np.full(n, np.inf)
+    idx = np.flatnonzero(finite)
+    d[idx] = np.linalg.solve(np.eye(idx.size) - M[np.ix_(idx, idx)], np.ones(idx.size))
+    return d
+
+
+def _closure(seed: np.ndarray, edge: np.ndarray) -> np.ndarray:
+    """``seed`` and every state with a path of ``edge[s, s']`` steps into it."""
+    out = seed.copy()
+    while True:
+        grown = out | edge[:, out].any(axis=1)
+        if (grown == out).all():
+            return out
+        out = grown
+
+
+def limit_initiation(options: Sequence[TabularOption], dynamics: Dynamics, radius: float) -> list[TabularOption]:
+    """The options with initiation ``I_o ∩ {s : d_o(s) ≤ radius}`` (:func:`expected_durations`);
+    an option left with no state to start in is dropped.  Policies and terminations are kept."""
+    if isinstance(radius, bool) or not isinstance(radius, (int, float, np.integer, np.floating)) or not radius >= 1:
+        raise ValueError(f"radius must be a number of steps ≥ 1, got {radius!r}")
+    out = []
+    for o in options:
+        init = o.init & (expected_durations(dynamics, o) <= radius)
+        if init.any():
+            out.append(TabularOption(o.name, init, o.actions, o.beta))
+    return out
+
+
+def hitting_times(W: np.ndarray) -> np.ndarray:
+    """``H[i, j]``: expected steps of the random walk ``P = D^{-1} W`` from ``i`` to first reach ``j``.
+
+    For a connected graph the walk is reversible with ``π_j = d_j / Σ d``; with the fundamental
+    matrix ``Z = (I − P + 1 πᵀ)^{-1}``, ``H[i, j] = (Z[j, j] − Z[i, j]) / π_j`` (Kemeny & Snell
+    1960, "Finite Markov Chains"; Aldous & Fill, "Reversible Markov Chains and Random Walks on
+    Graphs", ch. 2) — one inversion for all pairs.
+    """
+    W = np.asarray(W, float)
+    if W.ndim != 2 or W.shape[0] != W.shape[1] or not np.allclose(W, W.T) or np.any(W < 0):
+        raise ValueError(f"W must be a symmetric non-negative square matrix, got shape {W.shape}")
+    _check_connected(W)
+    d = W.sum(axis=1)
+    pi = d / d.sum()
+    n = len(d)
+    Z = np.linalg.inv(np.eye(n) - W / d[:, None] + np.outer(np.ones(n), pi))
+    H = (np.diag(Z)[None, :] - Z) / pi[None, :]
+    np.fill_diagonal(H, 0.0)
+    return H
+
+
+def cover_statistics(W: np.ndarray) -> dict[str, float]:
+    """``{"mean_hitting_time", "max_hitting_time", "cover_time_bound"}`` of the random walk on ``W``.
+
+    The mean of :func:`hitting_times` over ordered pairs ``i ≠ j``, its maximum ``h_max``, and
+    Matthews' bound on the expected cover time from any start, ``h_max · (1 + 1/2 + … + 1/(n−1))``
+    (Matthews 1988, "Covering problems for Markov chains").  Covering options are scored on the
+    graph they add edges to (:func:`covering_edges`): ``W`` plus one edge per option pair.
+    """
+    H = hitting_times(W)
+    n = H.shape[0]
+    off = ~np.eye(n, dtype=bool)
+    h_max = float(H[off].max()) if n > 1 else 0.0
+    return {"mean_hitting_time": float(H[off].mean()) if n > 1 else 0.0, "max_hitting_time": h_max,
+            "cover_time_bound": h_max * float(np.sum(1.0 / np.arange(1, n)))}
+
+
 # ---------------------------------------------------------------- registry
 METHODS: dict[str, Callable[..., list[TabularOption]]] = {
     "betweenness": betweenness_options,
@@ -454,8 +556,11 @@ METHODS: dict[str, Callable[..., list[TabularOption]]] = {
 (``world`` must be samples for ``"sr"``)."""
 
 
-def discover(method: str, dynamics: Dynamics, world: World, k: int = 4, **kwargs: Any) -> list[TabularOption]:
-    """Options of the discovery ``method`` (a key of :data:`METHODS`)."""
+def discover(method: str, dynamics: Dynamics, world: World, k: int = 4, *, radius: float | None = None,
+             **kwargs: Any) -> list[TabularOption]:
+    """Options of the discovery ``method`` (a key of :data:`METHODS`); with ``radius``, each starts
+    only within ``radius`` expected steps of where it stops (:func:`limit_initiation`)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {sorted(METHODS)}, got {method!r}")
-    return METHODS[method](dynamics, world, k, **kwargs)
+    options = METHODS[method](dynamics, world, k, **kwargs)
+    return options if radius is None else limit_initiation(options, dynamics, radius)

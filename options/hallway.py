@@ -11,6 +11,24 @@ For every room and every hallway ``h`` opening onto it there is one option:
 
 On the four rooms this gives the paper's eight options (two per room).
 
+**Dead-end rooms.**  A room with a single hallway (:func:`dead_end_rooms`) cannot be entered
+by those options: its only option starts inside it, and the options of the rooms beyond
+its hallway stop at the hallway.  Over options alone a goal inside it is unreachable.
+By default (``enter_dead_ends=True``) :func:`hallway_options` therefore appends, after the
+options above and in room order, one *entering option* per dead-end room ``r`` with hallway
+``h`` (:func:`entering_options`), named ``"enter room r via hallway h"``:
+
+* initiation set: the cells of the rooms on the other side of ``h``, their other
+  hallways, and ``h`` itself;
+* policy: a shortest path inside those rooms to ``h`` (the same search and ties as
+  above), then the step through ``h`` into ``r``;
+* termination: ``β = 1`` on the cells of ``r`` — the option stops on the first interior
+  cell, from where the room's own option leads out again — and everywhere it may not
+  run; ``β = 0`` in the rooms beyond ``h`` and on ``h``.
+
+The name says which rooms needed one.  With ``enter_dead_ends=False`` the list is the
+plain hallway options, and a :class:`UserWarning` names the dead-end rooms left unenterable.
+
 On the continuous worlds the same options run skills (any objects with ``act(obs)``):
 :func:`skill_hallway_options` wraps one skill per :func:`~options.regions.hallway_regions`
 entry, and :func:`goal_option` one that goes to a goal cell inside a room.
@@ -18,6 +36,7 @@ entry, and :func:`goal_option` one that goes to a goal cell inside a room.
 
 from __future__ import annotations
 
+import warnings
 from collections import deque
 from collections.abc import Sequence
 from typing import Any
@@ -30,14 +49,28 @@ from .option import Option, TabularOption
 from .regions import goal_regions, hallway_regions
 
 
-def hallway_options(layout: Layout) -> list[TabularOption]:
-    """One option per (room, hallway of that room), ordered by room then hallway."""
+def _doors(layout: Layout, room_id: int) -> list[Cell]:
+    return [h for h in layout.hallways if room_id in layout.hallway_rooms[h]]
+
+
+def dead_end_rooms(layout: Layout) -> list[int]:
+    """Indices of the rooms of ``layout`` with exactly one hallway, ascending."""
+    if not isinstance(layout, Layout):
+        raise TypeError(f"layout must be a worlds.layout.Layout, got {type(layout).__name__}")
+    return [r for r in range(len(layout.rooms)) if len(_doors(layout, r)) == 1]
+
+
+def hallway_options(layout: Layout, enter_dead_ends: bool = True) -> list[TabularOption]:
+    """One option per (room, hallway of that room), ordered by room then hallway; then, unless
+    ``enter_dead_ends`` is False, :func:`entering_options` for the dead-end rooms (module docstring)."""
     if not layout.hallways:
         raise ValueError("the layout has no hallways: hallway options need rooms joined by hallways")
+    if not isinstance(enter_dead_ends, bool):
+        raise TypeError(f"enter_dead_ends must be a bool, got {enter_dead_ends!r}")
     n = layout.n_cells
     out = []
     for room_id, room in enumerate(layout.rooms):
-        doors = [h for h in layout.hallways if room_id in layout.hallway_rooms[h]]
+        doors = _doors(layout, room_id)
         for target in doors:
             others = [h for h in doors if h != target]
             dist = _distances_to(layout, target, room)
@@ -53,6 +86,38 @@ def hallway_options(layout: Layout) -> list[TabularOption]:
                 init[layout.index[cell]] = True
             name = f"room {room_id} -> hallway {target}"
             out.append(TabularOption(name, init, actions, beta))
+    dead = dead_end_rooms(layout)
+    if enter_dead_ends:
+        return out + entering_options(layout)
+    if dead:
+        warnings.warn(f"rooms {dead} have a single hallway: no hallway option enters them "
+                      "(enter_dead_ends=True adds options that do)", UserWarning, stacklevel=2)
+    return out
+
+
+def entering_options(layout: Layout) -> list[TabularOption]:
+    """One option per dead-end room ``r`` (:func:`dead_end_rooms`) that enters it through its hallway,
+    named ``"enter room r via hallway h"`` (module docstring)."""
+    n = layout.n_cells
+    out = []
+    for room_id in dead_end_rooms(layout):
+        (door,) = _doors(layout, room_id)
+        beyond = [q for q in layout.hallway_rooms[door] if q != room_id]
+        outside: set[Cell] = set().union(*(layout.rooms[q] for q in beyond)) if beyond else set()
+        dist = _distances_to(layout, door, outside)
+        inside = next(c for c in layout.neighbours(door) if layout.room_of(c) == room_id)
+        others = sorted({h for q in beyond for h in _doors(layout, q) if h != door}, key=layout.index.__getitem__)
+        actions = np.full(n, -1, dtype=np.int64)
+        init = np.zeros(n, dtype=bool)
+        beta = np.ones(n)
+        for cell in sorted(outside, key=layout.index.__getitem__) + others:
+            actions[layout.index[cell]] = _downhill(layout, cell, dist)
+            init[layout.index[cell]] = True
+        for cell in outside | {door}:
+            beta[layout.index[cell]] = 0.0
+        actions[layout.index[door]] = MOVES.index((inside[0] - door[0], inside[1] - door[1]))
+        init[layout.index[door]] = True
+        out.append(TabularOption(f"enter room {room_id} via hallway {door}", init, actions, beta))
     return out
 
 

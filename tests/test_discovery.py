@@ -5,15 +5,18 @@ import numpy as np
 import pytest
 
 from options.discovery import (
-    METHODS, adjacency, algebraic_connectivity, betweenness_options, covering_edges, covering_options, discover,
-    eigenoptions, eigenpurpose_option, empirical_model, laplacian, laplacian_eigenvectors, point_option,
-    sr_eigenvectors, sr_options, successor_representation,
+    METHODS, adjacency, algebraic_connectivity, betweenness_options, cover_statistics, covering_edges,
+    covering_options, discover, eigenoptions, eigenpurpose_option, empirical_model, expected_durations,
+    hitting_times, laplacian, laplacian_eigenvectors, limit_initiation, point_option, sr_eigenvectors, sr_options,
+    successor_representation,
 )
 from options.graph import discover_options
-from options.models import TabularMDP, expected_steps
+from options.models import TabularMDP, expected_steps, primitive_options
+from options.option import TabularOption
 from options.transition import Transition
 from worlds.grid import slip_model, successor_table
 from worlds.layout import Layout
+from worlds.layout_gen import random_layout
 from worlds.layouts import FOUR_ROOMS
 
 N = FOUR_ROOMS.n_cells
@@ -92,6 +95,23 @@ def test_laplacian_forms_and_signs():
     assert np.all(E[lead, np.arange(4)] > 0)
 
 
+def test_eigenvectors_of_the_four_rooms_match_scipy_eigsh():
+    from scipy.sparse import csr_array
+    from scipy.sparse.linalg import eigsh
+
+    L = laplacian(adjacency(FOUR_ROOMS))
+    values, E = laplacian_eigenvectors(adjacency(FOUR_ROOMS))
+    mu, F = eigsh(csr_array(L), k=8, sigma=-1e-3, which="LM")        # shift-invert: the 8 smallest
+    order = np.argsort(mu)
+    mu, F = mu[order], F[:, order]
+    np.testing.assert_allclose(mu, values[:8], atol=1e-10)
+    for i in range(8):                                                 # each eigsh vector lies in our eigenspace
+        same = np.abs(values - mu[i]) < 1e-8
+        B = E[:, same]
+        np.testing.assert_allclose(B @ (B.T @ F[:, i]), F[:, i], atol=1e-8)
+    np.testing.assert_allclose(L @ E, E * values[None, :], atol=1e-10)
+
+
 # ---------------------------------------------------------------- eigenoptions
 def test_eigenoptions_of_the_four_rooms_stop_at_the_maximum_of_their_eigenvector():
     P = free(0.0)
@@ -150,6 +170,93 @@ def test_covering_options_on_the_four_rooms_raise_lambda2_every_time_and_take_sh
         (src,), (dst,) = np.flatnonzero(o.init), np.flatnonzero(o.beta)
         goal_mdp = TabularMDP(mdp.P, mdp.R, o.beta == 1.0)
         assert expected_steps(goal_mdp, [o], np.zeros(N, int), int(src)) == nx.shortest_path_length(g, src, dst)
+
+
+# ---------------------------------------------------------------- hitting and cover times
+def test_hitting_times_solve_the_first_step_equations_and_the_path_closed_form():
+    W = adjacency(FOUR_ROOMS)
+    H = hitting_times(W)
+    P = W / W.sum(axis=1, keepdims=True)
+    for j in (0, 37, N - 1):                                           # h_j = 1 + P h_j off j, h_j(j) = 0
+        rest = np.arange(N) != j
+        h = np.linalg.solve(np.eye(N - 1) - P[np.ix_(rest, rest)], np.ones(N - 1))
+        np.testing.assert_allclose(H[rest, j], h, rtol=1e-9)
+        assert H[j, j] == 0.0
+    n = 7                                                              # path 0 … n−1: H[0, n−1] = (n−1)²
+    np.testing.assert_allclose(hitting_times(nx.to_numpy_array(nx.path_graph(n)))[0, n - 1], (n - 1) ** 2)
+    stats = cover_statistics(nx.to_numpy_array(nx.path_graph(n)))
+    assert stats["max_hitting_time"] == pytest.approx((n - 1) ** 2)
+    assert stats["cover_time_bound"] == pytest.approx((n - 1) ** 2 * sum(1 / k for k in range(1, n)))
+
+
+@pytest.mark.parametrize("world", ["four rooms", 0, 1, 2])
+def test_covering_options_reduce_the_expected_cover_time_of_the_random_walk(world):
+    layout = FOUR_ROOMS if world == "four rooms" else random_layout(world)
+    W = adjacency(layout)
+    edges, _ = covering_edges(W, 4)
+    before = cover_statistics(W)
+    shortcut, mean = W.copy(), before["mean_hitting_time"]
+    for u, v in edges:                                                 # each option pair: one more edge u ~ v
+        shortcut[u, v] += 1.0
+        shortcut[v, u] += 1.0
+        after = cover_statistics(shortcut)
+        assert after["mean_hitting_time"] < mean
+        mean = after["mean_hitting_time"]
+    assert after["cover_time_bound"] < 0.65 * before["cover_time_bound"]
+    assert after["mean_hitting_time"] < 0.65 * before["mean_hitting_time"]
+
+
+# ---------------------------------------------------------------- limited initiation
+def test_expected_durations_of_point_options_are_shortest_path_lengths_and_limit_initiation_keeps_the_basin():
+    P = free(0.0)
+    g = nx.from_numpy_array(adjacency(FOUR_ROOMS))
+    o = point_option(P, 0, 60)
+    d = expected_durations(P, o)
+    dist = nx.single_source_shortest_path_length(g, 60)
+    np.testing.assert_allclose(d[:60], [dist[s] for s in range(60)])
+    wide = TabularOption("wide", np.arange(N) != 60, o.actions, o.beta)
+    (near,) = limit_initiation([wide], P, 5)
+    assert set(np.flatnonzero(near.init)) == {s for s in range(N) if 0 < dist[s] <= 5}
+    np.testing.assert_array_equal(near.actions, o.actions)
+    assert limit_initiation([o], P, 1) == []                          # state 0 is far from 60: nothing left
+    loop = TabularOption("loop", np.ones(N, bool), np.zeros(N, int), np.zeros(N))
+    assert np.all(np.isinf(expected_durations(P, loop)))              # never stops
+    d_slip = expected_durations(free(1 / 3), o)
+    assert np.all(np.isfinite(d_slip[:60])) and np.all(d_slip[:60] >= d[:60] - 1e-9)   # slips only delay it
+
+
+def test_discover_with_a_radius_equals_limit_initiation_of_its_options():
+    P = free(0.0)
+    for method in ("betweenness", "eigenoptions"):
+        same_options(discover(method, P, FOUR_ROOMS, 4, radius=3),
+                     limit_initiation(discover(method, P, FOUR_ROOMS, 4), P, 3))
+        for o in discover(method, P, FOUR_ROOMS, 4, radius=3):
+            assert np.all(expected_durations(P, o)[o.init] <= 3)
+
+
+def test_limited_initiation_keeps_first_episodes_no_longer_than_primitives_on_random_layouts():
+    """Exact expected first-episode steps (every available option equally likely, Q₀ = 0) on random layouts."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_discovery import first_episode_steps
+
+    ratios = []
+    for seed in range(6):
+        layout = random_layout(seed)
+        n = layout.n_cells
+        P = slip_model(successor_table(layout), np.zeros(n, bool), 0.0)
+        prims = primitive_options(n, 4)
+        goals = [n - 1, n // 2, n // 3]
+        base = np.mean([first_episode_steps(P, prims, g, 0) for g in goals])
+        wide = prims + discover("betweenness", P, layout, 16)
+        near = prims + discover("betweenness", P, layout, 16, radius=3)
+        t_wide = np.mean([first_episode_steps(P, wide, g, 0) for g in goals])
+        t_near = np.mean([first_episode_steps(P, near, g, 0) for g in goals])
+        ratios.append((t_near / base, t_wide / base))
+    near, wide = np.mean(ratios, axis=0)
+    assert near < 1.0 < wide, ratios                                  # options that start anywhere trap the walk
 
 
 # ---------------------------------------------------------------- successor representation
@@ -265,5 +372,13 @@ def test_bad_input_raises_errors_naming_the_parameter():
         successor_representation([(0, 1)], 0)
     with pytest.raises(ValueError, match="samples: no samples given"):
         successor_representation([], 3)
+    with pytest.raises(ValueError, match="radius must be a number of steps ≥ 1, got 0"):
+        limit_initiation([], P, 0)
+    with pytest.raises(ValueError, match="radius must be a number of steps ≥ 1, got 'near'"):
+        discover("covering", P, FOUR_ROOMS, 1, radius="near")
+    with pytest.raises(TypeError, match="option must be a TabularOption"):
+        expected_durations(P, "o")
+    with pytest.raises(ValueError, match="the transition graph has 2 connected components"):
+        hitting_times(np.zeros((2, 2)))
     with pytest.raises(ValueError, match="alpha must be positive"):
         successor_representation([(0, 1)], 3, alpha=0.0)
