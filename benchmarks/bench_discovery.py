@@ -53,8 +53,12 @@ is within 1% of V*), and the number of options.
 
 Usage: ``python benchmarks/bench_discovery.py`` (``--seeds N`` learner seeds per layout,
 ``--layouts N``, ``--goals N`` four-rooms goals, ``--four-rooms-seeds N``, ``--slip p`` for the
-four rooms, ``--skip-four-rooms``).  About 7 minutes of CPU time at the defaults (single process),
-most of it the primitives' long first episodes on the random layouts.
+four rooms, ``--skip-four-rooms``, ``--skip-continuous``).  About 7 minutes of CPU time at the defaults
+(single process), most of it the primitives' long first episodes on the random layouts, then about 4
+minutes for the continuous four rooms (``benchmarks/_discovery_continuous.py``, which also runs alone):
+``continuous_discovered_success`` (skills trained automatically for discovered subgoals against the
+hand-designed hallway skills) and ``fourrooms_anygoal_success`` (the hand-designed hierarchy with goals
+anywhere against flat learning).
 """
 
 from __future__ import annotations
@@ -367,11 +371,17 @@ def main(argv: list[str] | None = None) -> list[dict]:
     parser.add_argument("--four-rooms-seeds", type=int, default=len(SEEDS), help="learner seeds on the four rooms")
     parser.add_argument("--slip", type=float, default=SLIP,
                         help="four rooms: probability that another move replaces the intended one")
-    parser.add_argument("--skip-four-rooms", action="store_true", help="only the random-layout figures")
+    parser.add_argument("--skip-four-rooms", action="store_true", help="no grid four-rooms figures")
+    parser.add_argument("--skip-continuous", action="store_true",
+                        help="no continuous four-rooms figures (benchmarks/_discovery_continuous.py, about 4 min CPU)")
     args = parser.parse_args(argv)
     lines = random_layout_figures(args.layouts, args.seeds)
     if not args.skip_four_rooms:
         lines += four_rooms_figures(args.goals, args.four_rooms_seeds, args.slip)
+    if not args.skip_continuous:
+        from benchmarks._discovery_continuous import main as continuous
+
+        lines += list(continuous([]).values())
     return lines
 
 
