@@ -31,7 +31,8 @@ def problem():
     R = np.einsum("sat,t->sa", P, arrival)
     R[terminal] = 0.0
     mdp = TabularMDP(P, R, terminal)
-    options = hallway_options(TWO_ROOMS) + primitive_options(TWO_ROOMS.n_cells, 4)
+    with pytest.warns(UserWarning, match="single hallway"):   # both rooms are dead ends: the paper's options only
+        options = hallway_options(TWO_ROOMS, enter_dead_ends=False) + primitive_options(TWO_ROOMS.n_cells, 4)
     models = option_models(mdp, options, GAMMA)
     V, _ = smdp_value_iteration(models, terminal, tol=1e-14)
     env = GridWorld(TWO_ROOMS, start=START, goal=GOAL, slip=0.0, max_episode_steps=200)
