@@ -1,6 +1,6 @@
 """Worker processes end with their parent (skillworks.processes): SIGTERM and SIGKILL of `skillworks hallway`.
 
-Each test starts ``skillworks hallway --workers 2`` in a subprocess with settings that keep it
+Each test starts ``skillworks hallway --workers 2 --no-vectorised`` in a subprocess with settings that keep it
 busy for about a minute, waits until its two pool workers exist and some rows are written,
 signals the parent, and polls (generous timeout, no timing assertion) until every worker is
 gone.  The run folder must be intact: config.json unchanged, every row written before the
@@ -63,7 +63,7 @@ def start_hallway(out: Path, log) -> subprocess.Popen:
     return subprocess.Popen(
         [sys.executable, "-m", "skillworks.cli", "hallway", "--workers", "2", "--out", str(out),
          "--goals", "G1", "--options", "A", "--seeds", "200", "--episodes", "300",
-         "--no-planning", "--no-plots", "--quiet"],
+         "--no-planning", "--no-plots", "--quiet", "--no-vectorised"],  # one seed per pool worker
         cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=log)
 
 
