@@ -65,6 +65,8 @@ def run_decisions(env: OptionsEnv, choose: Callable[[Any, np.ndarray], int],
         t = env.transition
         ret += disc * t.reward
         disc *= t.discount
+        if budget is not None and env.steps >= max_steps and not terminated:
+            truncated = True        # the budget ran out as the option ended: the episode is cut here
         done = terminated or truncated
         next_mask = info["action_mask"]
         if observe is not None:
@@ -73,7 +75,8 @@ def run_decisions(env: OptionsEnv, choose: Callable[[Any, np.ndarray], int],
             o = choose(t.next_obs, next_mask)
         if done:
             break
-    return episode_stats(env.steps, env.decisions, ret, terminated, truncated and not terminated)
+    success = terminated and bool(info.get("is_success", True))       # a world may end an episode in failure
+    return episode_stats(env.steps, env.decisions, ret, success, truncated and not terminated)
 
 
 def evaluate(learner: Learner, env: OptionsEnv, n_episodes: int, deterministic: bool = True,

@@ -12,7 +12,9 @@ from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, greedy
 from options.models import option_models, primitive_options, smdp_value_iteration, value_iteration
 from options.option import Option, TabularOption
 from options.transition import Transition
+from worlds.grid import GridWorld
 from worlds.layout import Layout
+from worlds.layouts import FOUR_ROOMS
 
 from conftest import ArrivalEnv
 
@@ -154,3 +156,13 @@ def test_bad_arguments():
     with pytest.raises(ValueError, match="total_steps or total_episodes"):
         QLearning(3, 2).learn(OptionsEnv(gym.make("worlds/GridFourRooms-v0"), [Option.primitive(0), Option.primitive(1)],
                                          0.9))
+
+
+def test_a_step_budget_that_runs_out_as_an_option_ends_cuts_the_episode_there():
+    """An option that ends exactly on the last step of ``learn(total_steps=)`` ends the episode as truncated
+    (before, the loop asked for one more option with a budget of 0 steps and raised)."""
+    world = GridWorld(FOUR_ROOMS, slip=0.0)
+    n = world.n_cells
+    two_right = TabularOption("right x2", np.ones(n, bool), np.full(n, 3), np.zeros(n), time_limit=2)
+    learner = QLearning(n, 1, seed=0).learn(OptionsEnv(world, [two_right], 0.9), total_steps=6)
+    assert [(s["steps"], s["decisions"], s["truncated"]) for s in learner.episode_stats] == [(6, 3, True)]
