@@ -11,8 +11,8 @@ shipped kitchen skills as options (:func:`options.kitchen_tasks.order_high_level
   (random ties) every ``eval_every`` episodes on ``checkpoint_episodes`` episodes and at
   the end on the same ``eval_episodes`` seeded episodes as the random choice.
 
-Success = the episode's return is positive: every dish put away with no rule broken
-(a broken rule also ends the episode, without reward).  The rank order — largest
+Success = the world's ``info["is_success"]`` (``episode_stats["success"]``): every dish put
+away with no rule broken (a broken rule also ends the episode, with ``is_success`` false).  The rank order — largest
 dish first — is the reference every rule allows (``rank``).  Prints one JSON line per
 task for ``kitchen_family_random_success`` and ``kitchen_family_learned_success``
 (peer: random), and ``episodes_to_0.9`` (the first checkpoint at ≥ 0.9, or ``None``).
@@ -73,12 +73,12 @@ class FamilyConfig:
 def _env(cfg: FamilyConfig):
     n, d, task_seed = cfg.task
     skills = load_skills("grip", order_world(n, d, task_seed))
-    return order_high_level_env(skills, n, d, task_seed, gamma=cfg.gamma)
+    return order_high_level_env(skills, n, d, task_seed, gamma=cfg.gamma, status="placed")
 
 
 def success_rate(env, choose, episodes: int, seed: int = EVAL_SEED) -> float:
-    """Fraction of ``episodes`` seeded episodes (``seed``, ``seed + 1``, ...) with a positive return."""
-    return float(np.mean([run_decisions(env, choose, seed=seed + k)["return"] > 0 for k in range(episodes)]))
+    """Fraction of ``episodes`` seeded episodes (``seed``, ``seed + 1``, ...) the world counts a success."""
+    return float(np.mean([run_decisions(env, choose, seed=seed + k)["success"] for k in range(episodes)]))
 
 
 def run_task(cfg: FamilyConfig) -> dict:

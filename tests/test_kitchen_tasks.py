@@ -19,8 +19,8 @@ from options.kitchen_tasks import TaskView, order_high_level_env, order_world, r
 from options.smdp import run_decisions
 from skills.kitchen import load_skills
 from worlds.kitchen import KITCHEN
-from worlds.kitchen_tasks import (BLOCKER_CELL, DOORWAY, REGIONS, KitchenOrderEnv, KitchenTask, draw_targets,
-                                  make_task, order_probability)
+from worlds.kitchen_tasks import (BLOCKER_CELL, DOORWAY, HARD_TASKS, REGIONS, KitchenOrderEnv, KitchenTask,
+                                  draw_targets, make_task, order_probability, target_draws)
 
 ROOT = Path(__file__).resolve().parent.parent
 SINK, SHELF, BIN = (REGIONS.index(r) for r in ("sink", "shelf", "bin"))
@@ -126,6 +126,46 @@ def test_the_blocker_starts_in_the_doorway():
     assert env0.task.blocker is None and env0.doorway_clear()
 
 
+def test_is_success_is_in_every_info_and_true_only_when_all_are_put_away_by_the_rules():
+    env = KitchenOrderEnv(3, 0, 0)
+    sink, shelf = KITCHEN.named["s"][0], KITCHEN.named["h"][0]
+    _, info = env.reset(seed=0, options={"targets": ["sink", "shelf", "bin"], "blocks": [sink, shelf, (5, 2)]})
+    assert info["is_success"] is False
+    assert [b.shape.sensor for b in env.blocks] == [True, True, False]   # put away at reset: stacked
+    _, _, terminated, truncated, info = env.step(np.zeros(3, np.float32))
+    assert info["is_success"] is False and not terminated and not truncated
+    short = KitchenOrderEnv(3, 0, 0, max_episode_steps=2)
+    short.reset(seed=0)
+    for _ in range(2):
+        _, _, terminated, truncated, info = short.step(np.zeros(3, np.float32))
+    assert truncated and not terminated and info["is_success"] is False
+
+
+def test_dense_reward_shapes_and_bad_reward_is_refused():
+    env = KitchenOrderEnv(3, 0, 0, reward="dense")
+    env.reset(seed=0)
+    assert env.step(np.array([1.0, 0.0, 0.0], np.float32))[1] != 0.0
+    with pytest.raises(ValueError, match="reward"):
+        KitchenOrderEnv(3, 0, 0, reward="shaped")
+
+
+def test_target_draws_is_the_distribution_of_draw_targets():
+    for n in (3, 4, 6):
+        draws = target_draws(n)
+        assert sum(draws.values()) == pytest.approx(1.0)
+        assert all(np.bincount(t, minlength=3).max() <= 2 for t in draws)
+    assert len(target_draws(6)) == 90 and all(p == pytest.approx(1 / 90) for p in target_draws(6).values())
+    distinct = sum(p for t, p in target_draws(3).items() if len(set(t)) == 3)
+    assert distinct == pytest.approx(6 * 4 * 2 / (6 * 5 * 4))
+    rng = np.random.default_rng(0)
+    counts: dict = {}
+    for _ in range(4000):
+        t = draw_targets(3, rng)
+        counts[t] = counts.get(t, 0) + 1
+    for t, p in target_draws(3).items():
+        assert abs(counts.get(t, 0) / 4000 - p) < 4 * np.sqrt(p * (1 - p) / 4000)
+
+
 def test_hand_made_state_placed_and_doorway():
     env = KitchenOrderEnv(3, 1, 0)
     sink = KITCHEN.named["s"][0]
@@ -151,10 +191,13 @@ def _episode(skills, n, d, task_seed, rank, seed):
 def test_the_rank_order_clears_and_a_wrong_order_breaks_the_stack(skills):
     task = make_task(3, 2, 0)
     stats, env = _episode(skills, 3, 2, 0, task.rank, seed=1)
-    assert stats["return"] > 0 and env.transition.terminated
+    assert stats["return"] > 0 and env.transition.terminated and stats["success"]
+    world = env.env.unwrapped
+    assert all(b.shape.sensor for b in world.blocks)           # every dish put away: stacked, collides with nothing
     wrong = tuple(2 - r for r in task.rank)                     # smallest first
     stats, env = _episode(skills, 3, 2, 0, wrong, seed=1)
     assert stats["return"] == 0 and env.transition.terminated and not stats["truncated"]
+    assert not stats["success"]                                # a broken rule ends the episode, not a success
     assert env.env.unwrapped.placed().sum() == 1               # the first dish put away broke the rule
 
 
@@ -229,6 +272,13 @@ def test_bad_reset_options_name_the_option(options, match):
         KitchenOrderEnv(3, 0).reset(seed=0, options=options)
 
 
+def test_hard_tasks_are_made_by_the_registered_id_and_random_orders_rarely_clear_them():
+    for n, d, s in HARD_TASKS:
+        env = gym.make("worlds/KitchenOrder-v0", n_dishes=n, difficulty=d, task_seed=s)
+        assert env.unwrapped.task == make_task(n, d, s) and env.unwrapped.max_episode_steps == 150 * n
+    assert np.mean([order_probability(n, d) for n, d, _ in HARD_TASKS]) == pytest.approx(0.0614, abs=1e-4)
+
+
 def test_check_env_and_registration():
     env = gym.make("worlds/KitchenOrder-v0", n_dishes=3, difficulty=1, render_mode="rgb_array")
     assert isinstance(env.unwrapped, KitchenOrderEnv) and env.unwrapped.max_episode_steps == 450
@@ -243,7 +293,7 @@ def _obs(view, agent, blocks, held=0.0):
 
 
 def test_placed_status_on_hand_made_observations():
-    from options.kitchen_tasks import PlacedStatus
+    from options.kitchen_tasks import OrderStatus, PlacedStatus
 
     view = TaskView(order_world(3, 0))
     status = PlacedStatus(view)
@@ -256,3 +306,5 @@ def test_placed_status_on_hand_made_observations():
     assert status(_obs(view, (6.5, 3.5), [sink, touching, far[1]], held=3.0)) == (1 + 3 + 2) * 8 + 1
     with pytest.raises(ValueError, match="status"):
         order_high_level_env(load_skills("grip", order_world(3, 0)), 3, 0, status="nearest")
+    assert PlacedStatus(view)(_obs(view, (6.5, 3.5), [sink, *far])) == OrderStatus(view).decode(
+        OrderStatus(view)(_obs(view, (6.5, 3.5), [sink, *far])))[1] @ [1, 2, 4]

@@ -21,6 +21,7 @@ from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
 from options.hallway import hallway_options
 from options.intra import IntraOptionQLearning
+from options.kitchen_tasks import RankPosterior, order_model_env
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.models import primitive_options
 from options.protocol import STATS_KEYS, Budget, registered
@@ -30,6 +31,7 @@ from skills.gradients import PPO, ActorCritic, Reinforce
 from skills.natural import EpisodicNAC, NaturalPolicyGradient
 from skills.policies import MLPPolicy
 from worlds.grid import GridWorld
+from worlds.kitchen_tasks import make_task
 from worlds.layouts import FOUR_ROOMS, START
 from worlds.pendulum import PendulumEnv
 
@@ -99,6 +101,9 @@ CASES: dict[str, Case] = {
                                                  n_epochs=2, seed=1), cartpole, lambda: {"env": cartpole()},
                                  mask_size=2),
 }
+
+CASES["options.kitchen_tasks.RankPosterior"] = Case(lambda env: RankPosterior(3, env.option_names, seed=1),
+                                                    lambda: order_model_env(make_task(3, 1, 0)), mask_size=12)
 
 
 def test_every_learner_is_registered_and_has_a_conformance_case():

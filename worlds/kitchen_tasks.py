@@ -23,8 +23,11 @@ agent can move it:
   after every larger dish is, whatever the targets.
 
 *Placed* means inside its target region (all four corners in the region's cells)
-and not held.  A broken rule ends the episode without reward; the ranks are not
-observed, so a learner has to discover them.  Putting the dishes away largest
+and not held.  A dish placed with no rule broken is *put away*: it stays where it
+is and collides with nothing from then on (its shape becomes a pymunk sensor), so
+the next dish of its region is stacked on it instead of pushing it out.  A broken
+rule ends the episode without reward; the ranks are not observed, so a learner has
+to discover them.  Putting the dishes away largest
 first obeys every rule for every draw of the targets.
 
 Tasks are generated from ``task_seed`` (:func:`make_task`: the ranks are a random
@@ -40,6 +43,14 @@ d = 1      0.522   0.319   0.172   0.083
 d = 2      0.167   0.042   0.008   0.001
 =========  ======  ======  ======  ======
 
+Hard tasks
+----------
+:data:`HARD_TASKS` are ``(n_dishes, difficulty, task_seed)`` of five tasks none of the
+shipped skills was trained on (those learned on the 3-block kitchen), each made with
+``gym.make("worlds/KitchenOrder-v0", n_dishes=n, difficulty=d, task_seed=s)``; every
+reset draws new targets and dish cells.  A random placement order clears them with
+probability 0.042, 0.172, 0.008, 0.083, 0.001 (:func:`order_probability`), 0.061 on average.
+
 Action space
 ------------
 As :mod:`worlds.kitchen`: ``Box(-1, 1, (3,), float32)`` with the gripper (velocity and
@@ -54,12 +65,14 @@ dish's target region for this episode.
 Dynamics
 --------
 Those of :mod:`worlds.kitchen` (pymunk, ``dt = 0.1`` s, dishes of side 0.6 with
-floor friction); the rules are checked after every step on the dishes that became
-placed in it (a dish knocked out and placed again is checked again).
+floor friction) until a dish is put away (above); the rules are checked after every
+step on the dishes that became placed in it.
 
 Rewards
 -------
-1 on the step that places the last dish with no rule broken, else 0 (sparse).
+1 on the step that places the last dish with no rule broken, else 0 (``reward="sparse"``,
+the default); ``reward="dense"`` adds the kitchen's potential shaping
+(:mod:`worlds.kitchen`) on every step but the one that breaks a rule (0).
 
 Starting state
 --------------
@@ -71,15 +84,19 @@ fixes the targets (region names), the dishes' cells and the start.
 
 Episode end
 -----------
-terminated: every dish placed with no rule broken (``info["is_success"]``), or a
+terminated: every dish placed with no rule broken (``info["is_success"]`` true), or a
 rule broken (``info["violation"]`` is ``"order"`` or ``"blocked"``, ``info["dish"]``
-the dish whose placing broke it, ``is_success`` false).  truncated: after ``max_episode_steps`` (default ``150·n_dishes``).
+the dish whose placing broke it, ``info["is_success"]`` false).  ``is_success`` is in
+every ``info`` (false before the end and at truncation), so
+:class:`options.env.OptionsEnv` and the learners count a success only when the
+dishes were put away by the rules, never when a rule ended the episode.  truncated:
+after ``max_episode_steps`` (default ``150·n_dishes``).
 
 Arguments
 ---------
 ``n_dishes`` (4, in ``[3, 6]``), ``difficulty`` (1, in ``{0, 1, 2}``), ``task_seed``
 (0, a non-negative integer), ``gripper`` (True), ``max_episode_steps`` (``None`` =
-``150·n_dishes``), ``render_mode``, ``render_size`` (256).  Invalid values raise a
+``150·n_dishes``), ``render_mode``, ``render_size`` (256), ``reward`` (``"sparse"``).  Invalid values raise a
 ``ValueError`` naming the parameter.  Registered as ``worlds/KitchenOrder-v0``.
 
 Rendering
@@ -88,7 +105,7 @@ As :mod:`worlds.kitchen`: each dish drawn in its target's colour for this episod
 
 Version history
 ---------------
-* v0: initial version.
+* v0: initial version; dishes put away collide with nothing (stacking), ``is_success`` in every ``info``.
 """
 
 from __future__ import annotations
@@ -106,8 +123,8 @@ import numpy as np
 from .kitchen import KITCHEN, TARGETS, KitchenEnv
 from .layout import Cell
 
-__all__ = ["REGIONS", "DOORWAY", "BLOCKER_CELL", "DISHES", "DIFFICULTIES", "PER_REGION", "KitchenTask", "make_task",
-           "draw_targets", "order_probability", "KitchenOrderEnv"]
+__all__ = ["REGIONS", "SHELF", "DOORWAY", "BLOCKER_CELL", "DISHES", "DIFFICULTIES", "PER_REGION", "HARD_TASKS",
+           "KitchenTask", "make_task", "draw_targets", "target_draws", "order_probability", "KitchenOrderEnv"]
 
 REGIONS: tuple[str, ...] = tuple(TARGETS)
 """Target regions of the kitchen, by index: sink, shelf, bin."""
@@ -122,6 +139,8 @@ DIFFICULTIES = (0, 1, 2)
 """0: stacking; 1: stacking and blocking; 2: stacking, blocking and nesting (module docstring)."""
 PER_REGION = 2
 """Most dishes one target region receives in an episode."""
+HARD_TASKS: tuple[tuple[int, int, int], ...] = ((4, 2, 101), (5, 1, 102), (5, 2, 103), (6, 1, 104), (6, 2, 105))
+"""``(n_dishes, difficulty, task_seed)`` of the hard tasks (module docstring)."""
 
 
 def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
@@ -184,6 +203,20 @@ def draw_targets(n_dishes: int, rng: np.random.Generator) -> tuple[int, ...]:
     return tuple(int(t) for t in rng.permutation(slots)[:n_dishes])
 
 
+@lru_cache(maxsize=8)
+def target_draws(n_dishes: int) -> dict[tuple[int, ...], float]:
+    """The distribution of :func:`draw_targets`: probability of every target tuple, by enumeration of the
+    ordered picks of ``n_dishes`` of the :data:`PER_REGION` slots per region."""
+    n = _check_int("n_dishes", n_dishes, 1, PER_REGION * len(REGIONS))
+    slots = np.repeat(np.arange(len(REGIONS)), PER_REGION)
+    draws: dict[tuple[int, ...], float] = {}
+    picks = list(itertools.permutations(range(len(slots)), n))
+    for pick in picks:
+        key = tuple(int(slots[i]) for i in pick)
+        draws[key] = draws.get(key, 0.0) + 1.0 / len(picks)
+    return draws
+
+
 @lru_cache(maxsize=32)
 def order_probability(n_dishes: int, difficulty: int) -> float:
     """Probability that a uniformly random placement order obeys the rules, averaged over the target draws.
@@ -193,14 +226,8 @@ def order_probability(n_dishes: int, difficulty: int) -> float:
     (the ranks' labels do not matter, so ``rank = identity``).
     """
     task = KitchenTask(n_dishes, difficulty, tuple(range(n_dishes)))
-    slots = np.repeat(np.arange(len(REGIONS)), PER_REGION)
-    draws: dict[tuple[int, ...], int] = {}
-    for pick in itertools.permutations(range(len(slots)), n_dishes):
-        key = tuple(int(slots[i]) for i in pick)
-        draws[key] = draws.get(key, 0) + 1
-    total = sum(draws.values())
     p = 0.0
-    for targets, weight in draws.items():
+    for targets, weight in target_draws(n_dishes).items():
         good = 0
         for order in itertools.permutations(range(n_dishes)):
             placed = np.zeros(n_dishes, dtype=bool)
@@ -210,7 +237,7 @@ def order_probability(n_dishes: int, difficulty: int) -> float:
                 placed[dish] = True
             else:
                 good += 1
-        p += weight / total * good / math.factorial(n_dishes)
+        p += weight * good / math.factorial(n_dishes)
     return p
 
 
@@ -218,7 +245,8 @@ class KitchenOrderEnv(KitchenEnv):
     """The kitchen with stacking, blocking and nesting rules and per-episode targets (module docstring)."""
 
     def __init__(self, n_dishes: int = 4, difficulty: int = 1, task_seed: int = 0, gripper: bool = True,
-                 max_episode_steps: int | None = None, render_mode: str | None = None, render_size: int = 256):
+                 max_episode_steps: int | None = None, render_mode: str | None = None, render_size: int = 256,
+                 reward: str = "sparse"):
         self.task = make_task(n_dishes, difficulty, task_seed)
         self.task_seed = int(task_seed)
         if not isinstance(gripper, (bool, np.bool_)):
@@ -226,7 +254,7 @@ class KitchenOrderEnv(KitchenEnv):
         steps = 150 * self.task.n_dishes if max_episode_steps is None else max_episode_steps
         self._kitchen = {"layout": KITCHEN, "n_blocks": self.task.n_dishes, "gripper": bool(gripper),
                          "max_episode_steps": steps, "render_mode": render_mode, "render_size": render_size,
-                         "observe_targets": True}
+                         "observe_targets": True, "reward": reward}
         self.targets: tuple[int, ...] = draw_targets(self.task.n_dishes, np.random.default_rng(self.task_seed))
         self._configure(self.targets)
         self._placed = np.zeros(self.task.n_dishes, dtype=bool)
@@ -290,6 +318,8 @@ class KitchenOrderEnv(KitchenEnv):
             cells = self._draw_cells(start, rng)
         obs, info = KitchenEnv.reset(self, options={"start": start, "blocks": cells})
         self._placed = self.placed()
+        for dish in np.flatnonzero(self._placed):
+            self.blocks[dish].shape.sensor = True
         return obs, info
 
     def _draw_cells(self, start: Cell, rng: np.random.Generator) -> list[Cell]:
@@ -313,5 +343,7 @@ class KitchenOrderEnv(KitchenEnv):
                     info = dict(info, is_success=False, violation=broken, dish=int(dish))
                     self._placed = placed
                     return obs, 0.0, True, False, info
+        for dish in np.flatnonzero(placed != self._placed):
+            self.blocks[dish].shape.sensor = bool(placed[dish])   # put away: the next dish stacks on it
         self._placed = placed
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated, truncated, dict(info, is_success=bool(info.get("is_success", terminated)))
