@@ -61,7 +61,7 @@ LEARNER_TITLES = {"q-learning": "SMDP Q-learning", "sarsa": "SMDP SARSA", "polic
 
 @dataclass
 class HallwayConfig:
-    """Settings of the hallway replication (defaults: the paper's, 30 seeds, < 2 min on 2 cores)."""
+    """Settings of the hallway replication (defaults: the paper's, 30 seeds, about 20 s on 2 cores)."""
 
     goals: tuple[Literal["G1", "G2"], ...] = ("G1", "G2")
     """Goals: G1 the east hallway, G2 mid lower-right room."""
