@@ -58,15 +58,14 @@ from options.option import Option, check_count
 from options.regions import in_cells
 from options.smdp import evaluate
 from skills.dynamics import LinearGaussianModel, TransitionBuffer
-from skills.hallway import DT, clip_disk_batch, demonstration, load_hallway_skills, velocity_skill
-from skills.lqr import MPC, MPCConfig, QuadraticCost
+from skills.hallway import clip_disk_batch, load_hallway_skills, velocity_skill
 from worlds import physics
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS
 
 from ..commands import check_ranges
-from .microdata_hallway import REFERENCE_SAMPLES, fit_model
+from .microdata_hallway import PathMPCSkill, fit_model
 
 HIERARCHIES = ("discovered", "hand_designed", "flat", "flat_full")
 """What :func:`run` learns over: discovered skills, hand-designed skills, primitives (two budgets)."""
@@ -304,14 +303,13 @@ def _bfs_path(graph: nx.Graph, allowed: set[int], start: int, target: int) -> li
     raise ValueError(f"no path from cell {start} to cell {target} on the sampled graph")
 
 
-class GraphMPCSkill:
-    """MPC on a fitted linear model along the timed shortest path on ``graph`` to ``target`` (module step 4).
+class GraphMPCSkill(PathMPCSkill):
+    """:class:`~skillworks.experiments.microdata_hallway.PathMPCSkill` along the shortest path on ``graph``
+    to ``target`` through the ``allowed`` cells (module step 4), replanning every ``config.replan_every`` steps.
 
     ``target`` is a layout index, or ``None`` for the goal cell read from the observation
-    (entries 4–5, the goal cell's centre).  The reference is the path through ``allowed`` cells
-    (position, then the centres of the path's cells after the first), smoothed by
-    :func:`skills.hallway.demonstration`'s corner cutting and walked at ``reference_speed`` by
-    arc length; cost ``Σ (s−r)ᵀ diag(q, q, 1, 1)(s−r) + uᵀu``, commands boxed to ``[−1, 1]²``.
+    (entries 4–5, the goal cell's centre).  The path's points are the observed position, then the
+    centres of the path's cells after the first.
     """
 
     def __init__(self, model: LinearGaussianModel, layout: Layout, graph: nx.Graph, allowed: list[int],
@@ -322,12 +320,8 @@ class GraphMPCSkill:
             raise ValueError(f"target {target!r} is not a cell of the graph")
         self.model, self.layout, self.graph, self.config = model, layout, graph, config
         self.allowed, self.target = set(allowed), target
+        self.replan_every = config.replan_every
         self.name = "goal skill" if target is None else f"MPC to cell {layout.cells[target]}"
-        self.mpc: MPC | None = None
-
-    def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """The model's mean next states ``X Aᵀ + U Bᵀ + c``."""
-        return X @ self.model.A.T + U @ self.model.B.T + self.model.c
 
     def reference(self, obs: np.ndarray) -> np.ndarray:
         """Reference states ``(L, 4)`` from the observed position to the target cell's centre."""
@@ -337,33 +331,7 @@ class GraphMPCSkill:
         pts = np.array([obs[:2]] + [physics.cell_center(lay, lay.cells[s]) for s in path[1:]], dtype=float)
         if len(pts) < 2:
             pts = np.vstack([pts, pts])
-        _, curve = demonstration(pts, 1.0, 1.0 / REFERENCE_SAMPLES)
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
-        speed = self.config.reference_speed
-        n = int(np.ceil(arc[-1] / (speed * DT)))
-        along = np.minimum(np.arange(n + 1) * speed * DT, arc[-1])
-        Y = np.stack([np.interp(along, arc, curve[:, d]) for d in range(2)], axis=1)
-        V = np.zeros_like(Y)
-        V[:-1] = np.diff(Y, axis=0) / DT
-        return np.hstack([Y, V])
-
-    def reset(self, obs: Any = None) -> None:
-        """Plan the reference from ``obs`` and restart the MPC."""
-        if obs is None:
-            raise ValueError("GraphMPCSkill.reset needs the observation (its position starts the reference)")
-        o = np.asarray(obs, dtype=float).ravel()
-        q = self.config.position_weight
-        cost = QuadraticCost(np.diag([q, q, 1.0, 1.0]), np.eye(2), x_ref=self.reference(o))
-        self.mpc = MPC(self.dynamics, cost, -1.0, 1.0,
-                       MPCConfig(horizon=self.config.horizon, replan_every=self.config.replan_every,
-                                 iterations=self.config.iterations))
-
-    def act(self, obs: Any) -> np.ndarray:
-        """The MPC command for ``obs`` in ``[−1, 1]²``."""
-        o = np.asarray(obs, dtype=float).ravel()
-        if self.mpc is None:
-            self.reset(o)
-        return self.mpc.act(o[:4]).astype(np.float32)
+        return self.timed_reference(pts)
 
 
 def _option(skill: Any, layout: Layout, init: list[int], time_limit: int, name: str) -> Option:

@@ -61,7 +61,7 @@ from ..commands import check_ranges
 from .hallway_skills import RADIUS, option_geometry, population_policy, rollout_batch, sample_starts
 from .seds_hallway import JITTER, room_starts, success
 
-__all__ = ["MicrodataHallwayConfig", "ModelMPCSkill", "explore", "fit_model", "whole_room_starts",
+__all__ = ["MicrodataHallwayConfig", "PathMPCSkill", "ModelMPCSkill", "explore", "fit_model", "whole_room_starts",
            "model_based_episodes", "peer_episodes", "run", "check_option"]
 
 REFERENCE_SAMPLES = 400
@@ -167,12 +167,67 @@ def fit_model(buffer: TransitionBuffer, layout: Layout = FOUR_ROOMS, lam: float 
     return LinearGaussianModel(lam).fit(S[clear], A[clear], S2[clear])
 
 
-class ModelMPCSkill:
-    """MPC on a fitted linear model tracking the timed planner path to ``target`` (module docstring, step 3).
+class PathMPCSkill:
+    """MPC on a fitted linear model ``s' = A s + B a + c`` tracking a timed path (module docstring, step 3).
 
-    ``act(obs)`` takes the world's observation (its first four entries ``(x, y, v_x, v_y)``) and
-    returns a command in ``[−1, 1]²``.
+    A subclass gives :meth:`reference` (reference states from an observation); this base plans it at
+    :meth:`reset` with the cost ``Σ (s−r)ᵀ diag(q, q, 1, 1)(s−r) + uᵀu``, ``q = position_weight``,
+    commands boxed to ``[−1, 1]²``, and replans every ``replan_every`` steps.  ``act(obs)`` takes the
+    world's observation (its first four entries ``(x, y, v_x, v_y)``) and returns a command in ``[−1, 1]²``.
+    Subclasses set ``model``, ``config`` (``position_weight``, ``horizon``, ``iterations``,
+    ``reference_speed``) and ``replan_every``.
     """
+
+    model: LinearGaussianModel
+    replan_every: int = 1
+    mpc: MPC | None = None
+
+    def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """The model's mean next states ``X Aᵀ + U Bᵀ + c`` for rows ``X (N, 4)``, ``U (N, 2)``."""
+        return X @ self.model.A.T + U @ self.model.B.T + self.model.c
+
+    def reference(self, obs: np.ndarray) -> np.ndarray:
+        """Reference states ``(L, 4)`` from the observation ``obs``."""
+        raise NotImplementedError
+
+    def timed_reference(self, points: np.ndarray) -> np.ndarray:
+        """Reference states ``(L, 4)`` along ``points`` (at least two), walked at ``reference_speed``.
+
+        The points are smoothed by :func:`skills.hallway.demonstration`'s corner cutting and walked
+        at constant speed by arc length, ``r_k = path(min(k·dt·speed, length))``; the velocity rows
+        are its speed along the tangent (zero at the end).
+        """
+        _, curve = demonstration(points, 1.0, 1.0 / REFERENCE_SAMPLES)
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
+        speed = self.config.reference_speed
+        steps = int(np.ceil(arc[-1] / (speed * DT)))
+        along = np.minimum(np.arange(steps + 1) * speed * DT, arc[-1])
+        Y = np.stack([np.interp(along, arc, curve[:, d]) for d in range(2)], axis=1)
+        V = np.zeros_like(Y)
+        V[:-1] = np.diff(Y, axis=0) / DT
+        return np.hstack([Y, V])
+
+    def reset(self, obs: Any = None) -> None:
+        """Plan a fresh reference from the observation and restart the MPC."""
+        if obs is None:
+            raise ValueError(f"{type(self).__name__}.reset needs the observation (its position starts the reference)")
+        o = np.asarray(obs, dtype=float).ravel()
+        q = self.config.position_weight
+        cost = QuadraticCost(np.diag([q, q, 1.0, 1.0]), np.eye(2), x_ref=self.reference(o))
+        self.mpc = MPC(self.dynamics, cost, -1.0, 1.0,
+                       MPCConfig(horizon=self.config.horizon, replan_every=self.replan_every,
+                                 iterations=self.config.iterations))
+
+    def act(self, obs: Any) -> np.ndarray:
+        """The MPC command for ``obs`` (a command in ``[−1, 1]²``)."""
+        o = np.asarray(obs, dtype=float).ravel()
+        if self.mpc is None:
+            self.reset(o)
+        return self.mpc.act(o[:4]).astype(np.float32)
+
+
+class ModelMPCSkill(PathMPCSkill):
+    """:class:`PathMPCSkill` along the planner path inside ``room`` to its hallway ``target``."""
 
     def __init__(self, model: LinearGaussianModel, layout: Layout, room: int, target: Cell,
                  config: MicrodataHallwayConfig | None = None):
@@ -186,50 +241,13 @@ class ModelMPCSkill:
         self.model, self.layout, self.room, self.target = model, layout, room, target
         self.config = config or MicrodataHallwayConfig()
         self.name = f"model-based MPC: room {room} -> hallway {target}"
-        self.mpc: MPC | None = None
 
-    def dynamics(self, X: np.ndarray, U: np.ndarray) -> np.ndarray:
-        """The model's mean next states ``X Aᵀ + U Bᵀ + c`` for rows ``X (N, 4)``, ``U (N, 2)``."""
-        return X @ self.model.A.T + U @ self.model.B.T + self.model.c
-
-    def reference(self, position: Any) -> np.ndarray:
-        """Reference states ``(L, 4)``: the smoothed planner path from ``position`` at ``reference_speed``.
-
-        The path (``position``, then the centres of the planner path's cells after the first) is
-        smoothed by :func:`skills.hallway.demonstration`'s corner cutting and walked at constant
-        speed by arc length, ``r_k = path(min(k·dt·speed, length))``; the velocity rows are its
-        speed along the tangent (zero at the end).
-        """
-        start = physics.cell_of(self.layout, position)
-        path = planner_path(self.layout, self.room, start, self.target)
-        pts = np.array([np.asarray(position, float)] + [physics.cell_center(self.layout, c) for c in path[1:]])
-        _, curve = demonstration(pts, 1.0, 1.0 / REFERENCE_SAMPLES)
-        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(curve, axis=0), axis=1))])
-        speed = self.config.reference_speed
-        steps = int(np.ceil(arc[-1] / (speed * DT)))
-        along = np.minimum(np.arange(steps + 1) * speed * DT, arc[-1])
-        Y = np.stack([np.interp(along, arc, curve[:, d]) for d in range(2)], axis=1)
-        V = np.zeros_like(Y)
-        if steps:
-            V[:-1] = np.diff(Y, axis=0) / DT
-        return np.hstack([Y, V])
-
-    def reset(self, obs: Any = None) -> None:
-        """Plan a fresh reference from the observed position and restart the MPC."""
-        if obs is None:
-            raise ValueError("ModelMPCSkill.reset needs the observation (its position starts the reference)")
-        o = np.asarray(obs, dtype=float).ravel()
-        q = self.config.position_weight
-        cost = QuadraticCost(np.diag([q, q, 1.0, 1.0]), np.eye(2), x_ref=self.reference(o[:2]))
-        self.mpc = MPC(self.dynamics, cost, -1.0, 1.0,
-                       MPCConfig(horizon=self.config.horizon, replan_every=1, iterations=self.config.iterations))
-
-    def act(self, obs: Any) -> np.ndarray:
-        """The MPC command for ``obs`` (a command in ``[−1, 1]²``)."""
-        o = np.asarray(obs, dtype=float).ravel()
-        if self.mpc is None:
-            self.reset(o)
-        return self.mpc.act(o[:4]).astype(np.float32)
+    def reference(self, obs: Any) -> np.ndarray:
+        """Reference states ``(L, 4)``: the smoothed planner path from the observed position (``obs[:2]``;
+        a bare position works too) to the hallway, by :meth:`timed_reference`."""
+        position = np.asarray(obs, float)[:2]
+        path = planner_path(self.layout, self.room, physics.cell_of(self.layout, position), self.target)
+        return self.timed_reference(np.array([position] + [physics.cell_center(self.layout, c) for c in path[1:]]))
 
 
 def whole_room_starts(layout: Layout, room: int, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
