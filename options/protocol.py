@@ -178,6 +178,21 @@ class Learner(ABC):
         self.num_episodes += 1
         return callback is not None and callback(stats) is False
 
+    def _learn_episodes(self, budget: Budget, episode: Callable[[], dict[str, Any]], callback: Callback | None,
+                        progress_bar: bool) -> None:
+        """The episode loop of ``learn``: ``episode()`` (one episode within ``budget``; its statistics) until
+        the budget is spent or ``callback`` stops, each counted on ``budget``, its bar and
+        :meth:`_finish_episode`."""
+        bar = budget.progress_bar(progress_bar, type(self).__name__)
+        try:
+            while not budget.spent:
+                stats = episode()
+                budget.advance(bar, stats["steps"])
+                if self._finish_episode(stats, callback):
+                    break
+        finally:
+            bar.close()
+
     # ------------------------------------------------------------------ save / load
     @abstractmethod
     def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:

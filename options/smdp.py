@@ -125,15 +125,10 @@ class OptionLearner(Learner):
         env = check_options_env(env, self.n_options, type(self).__name__)
         self.check_env(env)
         budget = Budget(total_steps, total_episodes)
-        bar = budget.progress_bar(progress_bar, type(self).__name__)
-        try:
-            while not budget.spent:
-                self.begin_episode()
-                stats = run_decisions(env, self.act, self.observe, seed=self._reset_seed(),
-                                      max_steps=budget.steps_left)
-                budget.advance(bar, stats["steps"])
-                if self._finish_episode(stats, callback):
-                    break
-        finally:
-            bar.close()
+
+        def episode() -> dict[str, Any]:
+            self.begin_episode()
+            return run_decisions(env, self.act, self.observe, seed=self._reset_seed(), max_steps=budget.steps_left)
+
+        self._learn_episodes(budget, episode, callback, progress_bar)
         return self

@@ -348,15 +348,7 @@ class DDPG(Learner):
             raise ValueError(f"env has observation shape {obs_space.shape} and actions {act_space}; this DDPG "
                              f"was built for {self.obs_shape} and {self.action_space}")
         self.env = env
-        bar = budget.progress_bar(progress_bar, "DDPG")
-        try:
-            while not budget.spent:
-                stats = self._episode(budget)
-                budget.advance(bar, stats["steps"])
-                if self._finish_episode(stats, callback):
-                    break
-        finally:
-            bar.close()
+        self._learn_episodes(budget, lambda: self._episode(budget), callback, progress_bar)
         return self
 
     # ------------------------------------------------------------------ save / load
