@@ -30,6 +30,37 @@ from worlds.layout import MOVES, Layout
 from options.models import TabularMDP
 
 
+BANDIT_REWARDS = np.array([1.0, 0.2, -0.5])
+"""The reward of each of :class:`Bandit`'s three actions."""
+
+
+class Bandit(gym.Env):
+    """One step, constant observation, reward ``BANDIT_REWARDS[a]``."""
+
+    observation_space = gym.spaces.Box(-1.0, 1.0, (1,), dtype=np.float64)
+    action_space = gym.spaces.Discrete(3)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        return np.ones(1), {}
+
+    def step(self, action):
+        return np.ones(1), float(BANDIT_REWARDS[int(action)]), True, False, {}
+
+
+class ConstantBaseline:
+    """A baseline with the constant value ``b`` that learns nothing."""
+
+    def __init__(self, b):
+        self.b = b
+
+    def value(self, obs):
+        return self.b
+
+    def update(self, t):
+        pass
+
+
 class ArrivalEnv(gym.Env):
     """Tabular env: ``s' ~ P[s, a]``, reward ``arrival[s']``; terminates on ``terminal[s']``."""
 

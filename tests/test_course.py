@@ -8,12 +8,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from gymnasium import spaces
 
 from options.transition import Transition
 from skillworks.experiments import course
 from skills.gradients import Reinforce
 from skills.policies import MLPPolicy
+
+from conftest import Bandit, ConstantBaseline
 
 
 @pytest.mark.slow
@@ -130,31 +131,6 @@ def test_course_run_logs_each_task_as_tensorboard_scalars_once(tmp_path, monkeyp
 
 
 # ---------------------------------------------------------------------- the REINFORCE settings
-class Bandit(gym.Env):
-    """One step, constant observation, reward ``[1, 0.2, −0.5][a]``."""
-
-    observation_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float64)
-    action_space = spaces.Discrete(3)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        return np.ones(1), {}
-
-    def step(self, action):
-        return np.ones(1), [1.0, 0.2, -0.5][int(action)], True, False, {}
-
-
-class ConstantBaseline:
-    def __init__(self, b):
-        self.b = b
-
-    def value(self, obs):
-        return self.b
-
-    def update(self, t):
-        pass
-
-
 def params(policy):
     return torch.nn.utils.parameters_to_vector(list(policy.parameters())).detach().numpy().copy()
 

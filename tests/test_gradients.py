@@ -7,7 +7,6 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import torch
-from gymnasium import spaces
 
 from options.checkpoint import CheckpointError
 from options.transition import Transition
@@ -15,32 +14,7 @@ from options.values import TD0, Linear, MonteCarlo, Tabular
 from skills.gradients import PPO, ActorCritic, Reinforce, TorchCritic
 from skills.policies import GaussianPolicy, MLPPolicy
 
-REWARDS = np.array([1.0, 0.2, -0.5])
-
-
-class Bandit(gym.Env):
-    """One step, constant observation, reward ``REWARDS[a]``."""
-
-    observation_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float64)
-    action_space = spaces.Discrete(3)
-
-    def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed)
-        return np.ones(1), {}
-
-    def step(self, action):
-        return np.ones(1), float(REWARDS[int(action)]), True, False, {}
-
-
-class ConstantBaseline:
-    def __init__(self, b):
-        self.b = b
-
-    def value(self, obs):
-        return self.b
-
-    def update(self, t):
-        pass
+from conftest import BANDIT_REWARDS, Bandit, ConstantBaseline
 
 
 def policy_gradient_of(learner, policy):
@@ -49,7 +23,7 @@ def policy_gradient_of(learner, policy):
     probs = torch.softmax(policy.logits(obs)[0], -1).detach().numpy()
     expected = np.zeros(policy.n_params)
     for a in range(3):
-        ep = [Transition.step(np.ones(1), a, REWARDS[a], np.ones(1), 0.99, terminated=True)]
+        ep = [Transition.step(np.ones(1), a, BANDIT_REWARDS[a], np.ones(1), 0.99, terminated=True)]
         for p in policy.parameters():
             p.grad = None
         (-learner.loss([ep])).backward()
@@ -57,7 +31,7 @@ def policy_gradient_of(learner, policy):
         expected += probs[a] * g
     for p in policy.parameters():
         p.grad = None
-    J = (torch.softmax(policy.logits(obs)[0], -1) * torch.as_tensor(REWARDS)).sum()
+    J = (torch.softmax(policy.logits(obs)[0], -1) * torch.as_tensor(BANDIT_REWARDS)).sum()
     J.backward()
     exact = torch.nn.utils.parameters_to_vector([p.grad for p in policy.parameters()]).numpy()
     return expected, exact
@@ -77,7 +51,7 @@ def test_reinforce_sampled_gradient_mean_approaches_the_analytic_gradient():
     grads = []
     for _ in range(1500):
         a, _ = learner.predict(np.ones(1), deterministic=False)       # sampled with the policy's generator
-        ep = [Transition.step(np.ones(1), a, REWARDS[a], np.ones(1), 0.99, terminated=True)]
+        ep = [Transition.step(np.ones(1), a, BANDIT_REWARDS[a], np.ones(1), 0.99, terminated=True)]
         for p in policy.parameters():
             p.grad = None
         (-learner.loss([ep])).backward()
