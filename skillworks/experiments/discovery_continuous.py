@@ -447,8 +447,8 @@ def learn_goal(options: list[Option], goal: Cell, seed: int, config: DiscoveryCo
                layout: Layout = FOUR_ROOMS, total_steps: int | None = None) -> dict:
     """SMDP Q-learning over ``options`` on the cell abstraction for ``goal``, then greedy evaluation.
 
-    ``episodes`` learning episodes, or exactly ``total_steps`` primitive steps when given (episodes
-    cut by the :class:`~options.env.OptionsEnv` step limit at the budget's end).
+    ``episodes`` learning episodes, or exactly ``total_steps`` primitive steps when given (the learner's
+    step budget cuts the last episode).
     """
     world = FourRoomsEnv(layout, goal=goal, max_episode_steps=config.max_episode_steps)
     cells = CellAbstraction(layout)
@@ -456,10 +456,8 @@ def learn_goal(options: list[Option], goal: Cell, seed: int, config: DiscoveryCo
     learner = QLearning(cells.n_states, len(options), alpha=config.alpha, epsilon=config.epsilon, seed=seed)
     if total_steps is None:
         learner.learn(env, total_episodes=config.episodes)
-    while total_steps is not None and learner.num_timesteps < total_steps:
-        env.max_steps = min(config.max_episode_steps, total_steps - learner.num_timesteps)
-        learner.learn(env, total_episodes=1)
-    env.max_steps = None
+    else:
+        learner.learn(env, total_steps=total_steps)
     steps = int(learner.num_timesteps)
     evals = evaluate(learner, env, config.eval_episodes, deterministic=True, seed=seed + 10_000)
     return {"goal": list(goal), "seed": seed, "learning_steps": steps,
