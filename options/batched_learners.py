@@ -56,8 +56,8 @@ import numpy as np
 from worlds.grid import GridWorld
 from worlds.grid_model import slip_thresholds
 
-from .execution import DEFAULT_MAX_OPTION_STEPS, RunawayOptionError, check_gamma
-from .option import TabularOption, check_count
+from .execution import DEFAULT_MAX_OPTION_STEPS, RunawayOptionError
+from .option import TabularOption, check_count, check_gamma, check_natural
 
 __all__ = ["BATCHED_LEARNERS", "BatchedConfig", "TabularRun", "BatchedResult", "learn_runs", "learn_seeds"]
 
@@ -158,9 +158,7 @@ def _check_run(i: int, run: TabularRun) -> None:
         raise TypeError(f"runs[{i}].world is a {type(w).__name__}, not a worlds.grid.GridWorld")
     if w.start is None:
         raise ValueError(f"runs[{i}].world has start=None: batched runs need a fixed start cell")
-    seed = run.seed
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"runs[{i}].seed must be a non-negative integer, got {seed!r}")
+    seed = check_natural(run.seed, f"runs[{i}].seed")
     if len(run.options) == 0:
         raise ValueError(f"runs[{i}].options is empty")
     n = w.n_cells

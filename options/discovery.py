@@ -56,10 +56,9 @@ import numpy as np
 
 from worlds.layout import Layout
 
-from .execution import check_gamma
 from .graph import discover_options, transition_graph
 from .models import TabularMDP, min_expected_steps
-from .option import TabularOption, check_count
+from .option import TabularOption, check_count, check_gamma
 from .transition import Transition
 
 __all__ = [

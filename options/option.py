@@ -47,6 +47,20 @@ def check_count(value: Any, what: str, optional: bool = True) -> int | None:
     return int(value)
 
 
+def check_natural(value: Any, what: str, optional: bool = False) -> int | None:
+    """A non-negative integer (a Python or numpy integer, never a bool) as an ``int``; ``None`` too when ``optional``.
+
+    Anything else — ``-1``, ``3.0``, ``True``, ``"3"`` — raises ``ValueError``:
+    ``"<what> must be a non-negative integer[ or None], got <value>"``.  The one check of seeds and
+    other counts that may be zero, beside :func:`check_count`.
+    """
+    if value is None and optional:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
+        raise ValueError(f"{what} must be a non-negative integer{' or None' if optional else ''}, got {value!r}")
+    return int(value)
+
+
 def check_positive(value: Any, what: str, allow_zero: bool = False) -> float:
     """A finite real number ``> 0`` (``≥ 0`` when ``allow_zero``; a Python or numpy number, never a bool) as a
     ``float``.  Anything else — ``0``, ``nan``, ``inf``, ``True``, ``"1"`` — raises ``ValueError``:

@@ -53,7 +53,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import checkpoint
-from .option import check_count, check_gamma, check_positive  # noqa: F401  (for skills, see the import rules)
+# check_gamma, check_natural, check_positive: for skills, see the import rules
+from .option import check_count, check_gamma, check_natural, check_positive  # noqa: F401
 
 __all__ = [
     "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered", "check_mask",
@@ -149,9 +150,7 @@ class Learner(ABC):
 
     def _init_protocol(self, seed: int | None) -> None:
         """Counters, statistics and the learner's generator (``self.rng``, seeded by ``seed``)."""
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0):
-            raise ValueError(f"seed must be a non-negative integer or None, got {seed!r}")
-        self.seed = None if seed is None else int(seed)
+        self.seed = check_natural(seed, "seed", optional=True)
         self.rng = np.random.default_rng(self.seed)
         self.episode_stats = []
         self.num_timesteps = 0

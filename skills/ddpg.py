@@ -57,8 +57,8 @@ from gymnasium import spaces
 from torch import nn
 
 from options import checkpoint
-from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_positive, episode_stats,
-                              load_optimizer_state, optimizer_state)
+from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_natural, check_positive,
+                              episode_stats, load_optimizer_state, optimizer_state)
 
 from .policies import mlp
 
@@ -86,10 +86,7 @@ class DDPGConfig:
     def __post_init__(self):
         self.learning_rate = check_positive(self.learning_rate, "learning_rate")
         self.buffer_size = check_count(self.buffer_size, "buffer_size", optional=False)
-        if isinstance(self.learning_starts, bool) or not isinstance(self.learning_starts, (int, np.integer)) \
-                or self.learning_starts < 0:
-            raise ValueError(f"learning_starts must be a non-negative integer, got {self.learning_starts!r}")
-        self.learning_starts = int(self.learning_starts)
+        self.learning_starts = check_natural(self.learning_starts, "learning_starts")
         self.batch_size = check_count(self.batch_size, "batch_size", optional=False)
         self.tau = check_positive(self.tau, "tau")
         if self.tau > 1.0:

@@ -64,7 +64,7 @@ from scipy.optimize import minimize
 from sklearn.mixture import GaussianMixture
 
 from options import checkpoint
-from options.protocol import check_count, check_positive
+from options.protocol import check_count, check_natural, check_positive
 
 from .base import Skill
 
@@ -99,9 +99,7 @@ class SEDS(Skill):
         self.speed_gain = check_positive(speed_gain, "speed_gain")
         self.reg_covar = check_positive(reg_covar, "reg_covar")
         self.ridge = check_positive(ridge, "ridge", allow_zero=True)
-        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
-        self.seed = int(seed)
+        self.seed = check_natural(seed, "seed")
         self.attractor = attractor
         d, k = self.n_dims, self.n_components
         self._tril = np.tril_indices(d)

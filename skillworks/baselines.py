@@ -31,7 +31,7 @@ from typing import Any, Callable, Literal, Sequence
 import gymnasium as gym
 import numpy as np
 
-from options.option import check_count
+from options.option import check_count, check_natural
 from skillworks.processes import process_pool
 
 __all__ = ["ALGOS", "COUNTS", "BudgetReport", "flat_budget", "flat_seeds", "flat_success", "greedy_evaluation",
@@ -39,13 +39,6 @@ __all__ = ["ALGOS", "COUNTS", "BudgetReport", "flat_budget", "flat_seeds", "flat
 
 ALGOS = ("ppo", "sac")
 """The flat learners :func:`flat_success` trains."""
-
-
-def _check_natural(value: Any, what: str) -> int:
-    """A non-negative integer (a Python or numpy integer, never a bool) as an ``int``, else ``ValueError``."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 0:
-        raise ValueError(f"{what} must be a non-negative integer, got {value!r}")
-    return int(value)
 
 
 def matched_budget(hierarchy_steps: int, factor: int = 10) -> int:
@@ -83,7 +76,7 @@ class BudgetReport:
         if self.counts not in COUNTS:
             raise ValueError(f"counts must be one of {list(COUNTS)}, got {self.counts!r}")
         for name in ("skill_steps", "high_level_steps"):
-            _check_natural(getattr(self, name), name)
+            check_natural(getattr(self, name), name)
         hierarchy = check_count(self.hierarchy_steps, "hierarchy_steps", optional=False)
         if hierarchy != self.skill_steps + self.high_level_steps:
             raise ValueError(f"hierarchy_steps must equal skill_steps + high_level_steps = "
@@ -99,8 +92,8 @@ class BudgetReport:
     def matched(cls, skill_steps: int, high_level_steps: int, factor: int = 10,
                 counts: str = "pipeline") -> "BudgetReport":
         """The report of a hierarchy that spent ``skill_steps + high_level_steps`` primitive steps."""
-        skill = _check_natural(skill_steps, "skill_steps")
-        high = _check_natural(high_level_steps, "high_level_steps")
+        skill = check_natural(skill_steps, "skill_steps")
+        high = check_natural(high_level_steps, "high_level_steps")
         if counts not in COUNTS:
             raise ValueError(f"counts must be one of {list(COUNTS)}, got {counts!r}")
         if counts == "high_level":
@@ -177,7 +170,7 @@ def flat_success(make_env: Callable[[], gym.Env], algo: Literal["ppo", "sac"], t
     eval_episodes = check_count(eval_episodes, "eval_episodes", optional=False)
     n_envs = check_count(n_envs, "n_envs", optional=False)
     checkpoints = check_count(checkpoints, "checkpoints", optional=False)
-    seed, eval_seed = _check_natural(seed, "seed"), _check_natural(eval_seed, "eval_seed")
+    seed, eval_seed = check_natural(seed, "seed"), check_natural(eval_seed, "eval_seed")
     probe = make_env()
     algorithm = _algorithm(algo, probe.action_space)
     probe.close()
@@ -225,8 +218,8 @@ def flat_seeds(make_env: Callable[[], gym.Env], algo: Literal["ppo", "sac"], tot
     in ``workers`` processes that end with this one (:func:`skillworks.processes.process_pool`); ``make_env``
     must pickle (a class or a ``functools.partial``) when ``workers > 1``.  ``kwargs`` go to :func:`flat_success`."""
     workers = check_count(workers, "workers", optional=False)
-    eval_seed, eval_stride = _check_natural(eval_seed, "eval_seed"), _check_natural(eval_stride, "eval_stride")
-    jobs = [(make_env, algo, total_steps, _check_natural(s, "seed"), eval_episodes, eval_seed + eval_stride * int(s),
+    eval_seed, eval_stride = check_natural(eval_seed, "eval_seed"), check_natural(eval_stride, "eval_stride")
+    jobs = [(make_env, algo, total_steps, check_natural(s, "seed"), eval_episodes, eval_seed + eval_stride * int(s),
              kwargs) for s in seeds]
     if not jobs:
         raise ValueError(f"seeds must name at least one seed, got {seeds!r}")

@@ -195,3 +195,20 @@ def test_check_positive_returns_a_float_and_admits_zero_only_when_asked():
     assert check_positive(0, "penalty", allow_zero=True) == 0.0
     with pytest.raises(ValueError, match="penalty must be a finite number ≥ 0, got -1"):
         check_positive(-1, "penalty", allow_zero=True)
+
+
+@pytest.mark.parametrize("bad", [-1, 3.0, True, np.bool_(False), "3", float("nan"), None])
+def test_check_natural_refuses_what_is_not_a_non_negative_integer(bad):
+    from options.option import check_natural
+
+    with pytest.raises(ValueError, match=r"^seed must be a non-negative integer, got "):
+        check_natural(bad, "seed")
+
+
+def test_check_natural_returns_an_int_and_none_only_when_optional():
+    from options.option import check_natural
+
+    assert check_natural(0, "seed") == 0 and type(check_natural(np.int64(7), "seed")) is int
+    assert check_natural(None, "seed", optional=True) is None
+    with pytest.raises(ValueError, match="seed must be a non-negative integer or None, got -2"):
+        check_natural(-2, "seed", optional=True)
