@@ -42,7 +42,7 @@ from options.kitchen import kitchen_world  # noqa: E402
 from skills.kitchen import load_skills  # noqa: E402
 from skillworks.experiments.kitchen import KitchenConfig, learn_high_level, training_info  # noqa: E402
 from skillworks.baselines import ALGOS, flat_budget, flat_seeds  # noqa: E402
-from skillworks.processes import process_pool  # noqa: E402
+from skillworks.processes import pool_map  # noqa: E402
 
 PLOT = ROOT / "docs" / "img" / "kitchen_hierarchy.png"
 PPO_KWARGS = {"n_envs": 8, "n_steps": 256, "batch_size": 256}
@@ -70,18 +70,11 @@ def _hier_seed(args: tuple[int, int, int, int, int, int]) -> dict:
     return run
 
 
-def _map(fn, jobs: list, workers: int) -> list:
-    if workers > 1 and len(jobs) > 1:
-        with process_pool(min(workers, len(jobs))) as pool:  # workers end with this process
-            return list(pool.map(fn, jobs))
-    return [fn(j) for j in jobs]
-
-
 def kitchen_hierarchical(seeds: int = 5, episodes: int = 100, eval_every: int = 25, eval_episodes: int = 50,
                          max_episode_steps: int = 300, n_blocks: int = 3, workers: int = 1) -> dict:
     """Per seed: the greedy evaluation curve and the primitive-step budget (module docstring)."""
     jobs = [(s, episodes, eval_every, eval_episodes, max_episode_steps, n_blocks) for s in range(seeds)]
-    runs = _map(_hier_seed, jobs, workers)
+    runs = pool_map(_hier_seed, jobs, workers)
     return {"runs": runs, "skill_steps": int(training_info("grip").get("skill_steps", 0)), "episodes": episodes,
             "eval_episodes": eval_episodes}
 

@@ -38,7 +38,7 @@ from options.kitchen_tasks import order_high_level_env, order_world, rank_policy
 from options.learners import QLearning  # noqa: E402
 from options.smdp import run_decisions  # noqa: E402
 from skills.kitchen import load_skills  # noqa: E402
-from skillworks.processes import process_pool  # noqa: E402
+from skillworks.processes import pool_map  # noqa: E402
 
 TASKS = ((3, 2, 0), (4, 2, 1), (5, 1, 2))
 """(n_dishes, difficulty, task_seed) of the measured tasks."""
@@ -113,11 +113,7 @@ def run_task(cfg: FamilyConfig) -> dict:
 def figures(cfg: FamilyConfig = FamilyConfig(), workers: int = min(2, os.cpu_count() or 1)) -> None:
     """Run every task of :data:`TASKS` with ``cfg``'s settings and print the figure lines."""
     jobs = [replace(cfg, task=task) for task in TASKS]
-    if workers > 1:
-        with process_pool(min(workers, len(jobs))) as pool:  # workers end with this process
-            results = list(pool.map(run_task, jobs))
-    else:
-        results = [run_task(j) for j in jobs]
+    results = pool_map(run_task, jobs, workers)  # workers end with this process
     for r in results:
         n, d, s = r["task"]
         name = f"worlds/KitchenOrder-v0(n_dishes={n}, difficulty={d}, task_seed={s})"

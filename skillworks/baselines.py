@@ -32,7 +32,7 @@ import gymnasium as gym
 import numpy as np
 
 from options.option import check_count, check_natural
-from skillworks.processes import process_pool
+from skillworks.processes import pool_map
 
 __all__ = ["ALGOS", "COUNTS", "BudgetReport", "flat_budget", "flat_seeds", "flat_success", "greedy_evaluation",
            "matched_budget"]
@@ -215,7 +215,7 @@ def flat_seeds(make_env: Callable[[], gym.Env], algo: Literal["ppo", "sac"], tot
                eval_episodes: int = 30, eval_seed: int = 100_000, eval_stride: int = 1000, workers: int = 1,
                **kwargs: Any) -> list[dict]:
     """:func:`flat_success` for every seed ``s`` of ``seeds`` (evaluated from ``eval_seed + eval_stride · s``),
-    in ``workers`` processes that end with this one (:func:`skillworks.processes.process_pool`); ``make_env``
+    in ``workers`` processes that end with this one (:func:`skillworks.processes.pool_map`); ``make_env``
     must pickle (a class or a ``functools.partial``) when ``workers > 1``.  ``kwargs`` go to :func:`flat_success`."""
     workers = check_count(workers, "workers", optional=False)
     eval_seed, eval_stride = check_natural(eval_seed, "eval_seed"), check_natural(eval_stride, "eval_stride")
@@ -223,10 +223,7 @@ def flat_seeds(make_env: Callable[[], gym.Env], algo: Literal["ppo", "sac"], tot
              kwargs) for s in seeds]
     if not jobs:
         raise ValueError(f"seeds must name at least one seed, got {seeds!r}")
-    if workers > 1 and len(jobs) > 1:
-        with process_pool(min(workers, len(jobs))) as pool:
-            return list(pool.map(_flat_job, jobs))
-    return [_flat_job(job) for job in jobs]
+    return pool_map(_flat_job, jobs, workers)
 
 
 def flat_budget(skill_steps: int, high_level_steps: int, full: bool, flat_steps: int | None = None,

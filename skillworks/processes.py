@@ -32,9 +32,9 @@ import subprocess
 import sys
 import threading
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Callable, Iterator
+from typing import Any, Callable, Iterator, Sequence
 
-__all__ = ["PR_SET_PDEATHSIG", "Terminated", "die_with_parent", "worker_initializer", "process_pool",
+__all__ = ["PR_SET_PDEATHSIG", "Terminated", "die_with_parent", "worker_initializer", "process_pool", "pool_map",
            "shutdown_pool", "terminate_on_sigterm", "popen"]
 
 PR_SET_PDEATHSIG = 1
@@ -176,6 +176,15 @@ def process_pool(workers: int, initializer: Callable[..., Any] | None = None, in
         shutdown_pool(pool)
         raise
     pool.shutdown(wait=True)
+
+
+def pool_map(fn: Callable[[Any], Any], jobs: Sequence[Any], workers: int) -> list[Any]:
+    """``[fn(job) for job in jobs]``, in a :func:`process_pool` of ``min(workers, len(jobs))`` processes when
+    that is more than one (``fn`` and the jobs must then pickle), else in this process."""
+    if workers > 1 and len(jobs) > 1:
+        with process_pool(min(workers, len(jobs))) as pool:
+            return list(pool.map(fn, jobs))
+    return [fn(job) for job in jobs]
 
 
 def _preexec(parent_pid: int) -> Callable[[], None]:

@@ -161,3 +161,16 @@ def test_bench_script_ends_with_skillworks_bench(tmp_path, sig):
             os.kill(script, signal.SIGKILL)
     if sig == signal.SIGTERM:
         assert bench.returncode == 128 + signal.SIGTERM, (tmp_path / "stderr.txt").read_text()
+
+
+def test_pool_map_gives_the_inline_results_in_order_from_worker_processes():
+    from skillworks.processes import pool_map
+
+    jobs = [-3, 1, -2, 5]
+    assert pool_map(abs, jobs, workers=2) == pool_map(abs, jobs, workers=1) == [3, 1, 2, 5]
+    assert os.getpid() not in pool_map(_pid, [0, 0], workers=2)     # two jobs: in worker processes
+    assert pool_map(_pid, [0], workers=2) == [os.getpid()]          # one job runs here, no pool
+
+
+def _pid(_):
+    return os.getpid()

@@ -41,7 +41,7 @@ from options.kitchen_tasks import RankPosterior, order_high_level_env, order_wor
 from options.smdp import run_decisions
 from skills.kitchen import SKILL_SETS, load_skills, make_skill
 from skillworks.experiments.kitchen import training_info
-from skillworks.processes import process_pool
+from skillworks.processes import pool_map
 from worlds.kitchen_tasks import DISHES, HARD_TASKS, KitchenOrderEnv, KitchenTask, make_task, target_draws
 
 __all__ = ["HELDOUT_SEED", "TransferConfig", "SkillLibrary", "greedy_order_success", "random_success",
@@ -198,13 +198,6 @@ def flat_run(job: tuple[tuple[int, int, int], int, str, int, int, int]) -> dict[
             "train_s": out.get("train_s")}
 
 
-def _map(fn, jobs: list, workers: int) -> list:
-    if workers > 1 and len(jobs) > 1:
-        with process_pool(min(workers, len(jobs))) as pool:  # workers end with this process
-            return list(pool.map(fn, jobs))
-    return [fn(j) for j in jobs]
-
-
 def run(cfg: TransferConfig = TransferConfig(), library: SkillLibrary | None = None,
         progress: bool = True) -> dict[str, Any]:
     """Random choice, transfer runs and flat learners on ``cfg.tasks``; every result (module docstring)."""
@@ -213,7 +206,7 @@ def run(cfg: TransferConfig = TransferConfig(), library: SkillLibrary | None = N
     params = library.params
     random = [random_success(task, params, cfg.random_episodes, 0, HELDOUT_SEED + 10 ** 4 * k)
               for k, task in enumerate(cfg.tasks)]
-    runs = _map(transfer_run, [(cfg, k, s, params) for k in range(len(cfg.tasks)) for s in range(cfg.seeds)],
+    runs = pool_map(transfer_run, [(cfg, k, s, params) for k in range(len(cfg.tasks)) for s in range(cfg.seeds)],
                 cfg.workers)
     if progress:
         for k, task in enumerate(cfg.tasks):
@@ -229,7 +222,7 @@ def run(cfg: TransferConfig = TransferConfig(), library: SkillLibrary | None = N
             steps = cfg.flat_factor * pipeline[k] if cfg.full else cfg.flat_steps[algo]
             budgets[(k, algo)] = steps
             flat_jobs += [(cfg.tasks[k], k, algo, steps, s, cfg.flat_eval_episodes) for s in range(cfg.flat_seeds)]
-    flat = _map(flat_run, flat_jobs, cfg.workers)
+    flat = pool_map(flat_run, flat_jobs, cfg.workers)
     return {"config": cfg, "random": random, "runs": runs, "flat": flat, "skill_steps": library.skill_steps,
             "pipeline_steps": pipeline, "full_flat_steps": {k: cfg.flat_factor * v for k, v in pipeline.items()},
             "flat_budgets": {f"{k}:{a}": v for (k, a), v in budgets.items()}, "library_loads": library.loads,
