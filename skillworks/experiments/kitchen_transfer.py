@@ -40,6 +40,7 @@ import numpy as np
 from options.kitchen_tasks import RankPosterior, order_high_level_env, order_world
 from options.smdp import run_decisions
 from skills.kitchen import SKILL_SETS, load_skills, make_skill
+from skillworks.baselines import flat_success, matched_budget
 from skillworks.experiments.kitchen import training_info
 from skillworks.processes import pool_map
 from worlds.kitchen_tasks import DISHES, HARD_TASKS, KitchenOrderEnv, KitchenTask, make_task, target_draws
@@ -190,8 +191,6 @@ def _flat_env(task: tuple[int, int, int]):
 
 def flat_run(job: tuple[tuple[int, int, int], int, str, int, int, int]) -> dict[str, Any]:
     """Flat ``algo`` on one task and seed at ``steps`` primitive steps (module docstring)."""
-    from skillworks.baselines import flat_success
-
     task, k, algo, steps, seed, eval_episodes = job
     out = flat_success(_flat_env(task), algo, steps, seed, eval_episodes, HELDOUT_SEED + 10 ** 4 * k)
     return {"task": task, "algo": algo, "seed": seed, **{key: out[key] for key in ("success", "steps", "budget")},
@@ -216,15 +215,16 @@ def run(cfg: TransferConfig = TransferConfig(), library: SkillLibrary | None = N
                   f"{[r['episodes_to'] for r in mine]}", flush=True)
     pipeline = {k: library.skill_steps + int(np.median([r["learn_steps"] for r in runs if r["k"] == k]))
                 for k in range(len(cfg.tasks))}
+    full_steps = {k: matched_budget(v, cfg.flat_factor) for k, v in pipeline.items()}
     flat_jobs, budgets = [], {}
     for k in range(cfg.flat_tasks):
         for algo in ("ppo", "sac"):
-            steps = cfg.flat_factor * pipeline[k] if cfg.full else cfg.flat_steps[algo]
+            steps = full_steps[k] if cfg.full else cfg.flat_steps[algo]
             budgets[(k, algo)] = steps
             flat_jobs += [(cfg.tasks[k], k, algo, steps, s, cfg.flat_eval_episodes) for s in range(cfg.flat_seeds)]
     flat = pool_map(flat_run, flat_jobs, cfg.workers)
     return {"config": cfg, "random": random, "runs": runs, "flat": flat, "skill_steps": library.skill_steps,
-            "pipeline_steps": pipeline, "full_flat_steps": {k: cfg.flat_factor * v for k, v in pipeline.items()},
+            "pipeline_steps": pipeline, "full_flat_steps": full_steps,
             "flat_budgets": {f"{k}:{a}": v for (k, a), v in budgets.items()}, "library_loads": library.loads,
             "seconds": time.time() - t0}
 
