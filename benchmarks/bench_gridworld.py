@@ -193,7 +193,7 @@ def hallway_replication_seconds(workers: int = 2) -> tuple[float, float]:
     import tempfile
 
     from skillworks.experiments.hallway import HallwayConfig, learning_runs, run
-    from skillworks.processes import process_pool
+    from skillworks.processes import pool_map
 
     config = HallwayConfig()
     jobs = [(g, o, config.seed + i) for g in config.goals for o in config.option_sets for i in range(config.seeds)]
@@ -201,8 +201,7 @@ def hallway_replication_seconds(workers: int = 2) -> tuple[float, float]:
     vectorised = learning_runs(config, jobs)
     ours, ours_cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
     cpu0, t0 = _cpu_seconds(), time.perf_counter()
-    with process_pool(workers) as pool:
-        per_seed = list(pool.map(_per_seed_run, jobs))
+    per_seed = pool_map(_per_seed_run, jobs, workers)
     peer, peer_cpu = time.perf_counter() - t0, _cpu_seconds() - cpu0
     identical = all(np.array_equal(a, b) for a, b in zip(vectorised, per_seed))
     with tempfile.TemporaryDirectory() as tmp:
