@@ -11,6 +11,11 @@ choice not offered, a config whose ``__post_init__`` rejects it — becomes a
 :func:`command_main` prints it as one line, ``<prog>: error: <message>``, on stderr and
 returns exit status 2.  tyro draws its own errors as boxes on stderr: :func:`parse` captures
 them and :func:`tyro_message` reads the message back out of the box.
+
+``--help`` is made from the same field docstrings the docs site renders, through
+:data:`HELP_REGISTRY`: their reStructuredText and Markdown markup is removed
+(:func:`plain_text`), and a boolean field that defaults to ``True`` — shown as one
+``--no-X`` flag — gets a help that says what that flag turns off (:func:`negated_help`).
 """
 
 from __future__ import annotations
@@ -21,22 +26,95 @@ import inspect
 import io
 import re
 import sys
-from importlib import metadata
+import threading
 from pathlib import Path
 from typing import Annotated, Any, Callable, Generic, TypeVar
 
 import numpy as np
 import tyro
+from tyro.constructors import ConstructorRegistry, StructConstructorSpec, StructTypeInfo
 
 from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
 
 __all__ = ["UsageError", "Command", "check_ranges", "check_seed", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
-           "doc_summary"]
+           "doc_summary", "plain_text", "negated_help", "HELP_REGISTRY"]
 
 T = TypeVar("T")
 
 TYRO_CONFIG = (tyro.conf.FlagCreatePairsOff,)
 """Booleans become one flag each: ``--quiet`` for a default ``False``, ``--no-gif`` for a default ``True``."""
+
+_ROLE = re.compile(r":(?:[\w-]+:)?[\w-]+:`(~?)([^`<]*?)\s*(?:<([^`>]*)>)?`")
+_LINK = re.compile(r"`([^`<]+?)\s*<[^`>]+>`_{1,2}|\[([^\]]+)\]\([^)]+\)")
+_LITERAL = re.compile(r"``(.+?)``|(?<![\w`])`([^`]+)`(?![\w`])")
+_EMPHASIS = re.compile(r"(?<![\w*])\*{1,2}([^*\s][^*]*?)\*{1,2}(?![\w*])")
+
+
+def plain_text(text: str) -> str:
+    """``text`` without reStructuredText or Markdown markup, for a terminal.
+
+    Roles become their target (``:class:`~pkg.mod.Name``` → ``Name``, ``:mod:`pkg.mod``` →
+    ``pkg.mod``, a titled ``:func:`title <pkg.f>``` → ``title``); hyperlinks become their text;
+    ````literal```` and ```literal``` lose their backticks; ``*emphasis*`` and
+    ``**strong**`` their stars.
+    """
+    def role(m: re.Match) -> str:
+        title, target = m.group(2), m.group(3)
+        if target is not None and title:
+            return title
+        name = target or title
+        return name.rsplit(".", 1)[-1] if m.group(1) else name
+
+    text = _ROLE.sub(role, text)
+    text = _LINK.sub(lambda m: m.group(1) or m.group(2), text)
+    text = _LITERAL.sub(lambda m: m.group(1) or m.group(2), text)
+    return _EMPHASIS.sub(r"\1", text)
+
+
+def negated_help(doc: str | None) -> str:
+    """The help of ``--no-X`` for a boolean field ``X`` that defaults to ``True`` and whose docstring is ``doc``.
+
+    ``doc`` says what the field does when it is on, as an imperative ("Write the PNG
+    figures."); the flag turns that off: "Turn off (on by default): write the PNG figures."
+    """
+    doc = plain_text(doc or "").strip()
+    first, _, rest = doc.partition(" ")
+    if first[1:].islower() or len(first) == 1:   # "Write" → "write"; "TensorBoard", "SMDP", "Q-learning" stay
+        first = first.lower()
+    return "Turn off (on by default): " + (f"{first} {rest}".strip() if doc else "this setting.")
+
+
+HELP_REGISTRY = ConstructorRegistry()
+"""tyro's rules for every ``skillworks`` command: dataclass fields as tyro reads them, with help for a terminal."""
+_IN_HELP_RULE = threading.local()
+
+
+@HELP_REGISTRY.struct_rule
+def _terminal_help(info: StructTypeInfo) -> StructConstructorSpec | Any | None:
+    """tyro's own construction of a struct (asked for again below this rule), with each field's help
+    passed through :func:`plain_text`, or :func:`negated_help` for a ``--no-X`` flag (its
+    ``(default: True)`` hint dropped: the help says it)."""
+    if getattr(_IN_HELP_RULE, "active", False):
+        return None
+    _IN_HELP_RULE.active = True
+    try:
+        spec = ConstructorRegistry.get_struct_spec(info)
+    finally:
+        _IN_HELP_RULE.active = False
+    if not isinstance(spec, StructConstructorSpec):
+        return spec
+    fields = []
+    for field in spec.fields:
+        doc = field.helptext() if callable(field.helptext) else field.helptext
+        if doc is not None:   # the docstring's paragraphs, each on one line (the terminal wraps them)
+            doc = "\n\n".join(" ".join(p.split()) for p in inspect.cleandoc(doc).split("\n\n"))
+        if field.type is bool and field.default is True:
+            field = dataclasses.replace(field, type=Annotated[bool, tyro.conf.arg(help_behavior_hint="")],
+                                        helptext=negated_help(doc))
+        elif doc is not None:
+            field = dataclasses.replace(field, helptext=plain_text(doc))
+        fields.append(field)
+    return dataclasses.replace(spec, fields=tuple(fields))
 
 
 class UsageError(Exception):
@@ -95,11 +173,10 @@ def check_seed(config: Any, names: tuple[str, ...] = ("seed",)) -> None:
 
 
 def version_line() -> str:
-    """``skillworks <version>`` of the installed distribution."""
-    try:
-        return f"skillworks {metadata.version('skillworks')}"
-    except metadata.PackageNotFoundError:
-        return "skillworks (not installed: no version)"
+    """``skillworks <version>``: the installed distribution's version, :data:`skillworks.__version__`."""
+    from . import __version__
+
+    return f"skillworks {__version__}"
 
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*m")
@@ -164,7 +241,8 @@ def parse(cls: type[T], argv: list[str], prog: str, description: str | None = No
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured):
-            return tyro.cli(cls, args=argv, prog=prog, description=description, config=TYRO_CONFIG)
+            return tyro.cli(cls, args=argv, prog=prog, description=description, config=TYRO_CONFIG,
+                            registry=HELP_REGISTRY)
     except SystemExit as e:
         if e.code in (0, None):
             raise
@@ -225,5 +303,5 @@ def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[st
 
 
 def doc_summary(doc: str | None) -> str:
-    """The first paragraph of a docstring as plain text, for a command's ``--help``."""
-    return inspect.cleandoc(doc or "").split("\n\n")[0].replace("``", "")
+    """The first paragraph of a docstring as plain text (:func:`plain_text`), for a command's ``--help``."""
+    return plain_text(inspect.cleandoc(doc or "").split("\n\n")[0])

@@ -90,11 +90,11 @@ class HallwayConfig:
     workers: int = 2
     """Worker processes (of the per-seed path)."""
     vectorised: bool = True
-    """Q-learning and SARSA: every (goal, option set, seed) run at once in numpy
-    (:mod:`options.batched_learners`), the same steps per episode as the per-seed path, seed for seed;
-    ``False``: one run per seed on ``workers`` processes."""
+    """Run Q-learning and SARSA for every (goal, option set, seed) at once in numpy
+    (:mod:`options.batched_learners`), with the same steps per episode as the per-seed path, seed for
+    seed; off, each seed is one run on ``workers`` processes."""
     planning: bool = True
-    """Part (a), planning by SMDP value iteration."""
+    """Run part (a), planning by SMDP value iteration."""
     plots: bool = True
     """Write the PNG figures."""
 

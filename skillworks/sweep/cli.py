@@ -62,7 +62,8 @@ class SweepArgs:
     quiet: bool = False
     """No progress bar."""
     tensorboard: bool = True
-    """TensorBoard scalars in every cell's run folder (when its function takes tensorboard=; needs tensorboard)."""
+    """Write TensorBoard scalars into every cell's run folder (when its function takes ``tensorboard=``; needs the
+    tensorboard package)."""
 
     def __post_init__(self):
         if self.workers is not None and self.workers < 1:
