@@ -44,6 +44,16 @@ def test_console_script_entry_point(tmp_path):
     assert out.returncode == 0 and "commands:" in out.stdout
 
 
+def test_version_is_the_installed_distributions_which_is_pyprojects(tmp_path):
+    import skillworks
+
+    declared = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["version"]
+    assert skillworks.__version__ == metadata.version("skillworks") == declared
+    out = subprocess.run([sys.executable, "-c", "import skillworks; print(skillworks.__version__)"], cwd=tmp_path,
+                         capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == declared
+
+
 def test_version_everywhere(capsys):
     expected = f"skillworks {metadata.version('skillworks')}"
     for argv in (["--version"], ["hallway", "--version"], ["ablate", "--version"], ["bench", "--version"],
