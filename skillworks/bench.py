@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Annotated
 
 import tyro
+from tqdm.auto import tqdm
 
 from .commands import UsageError, command_main, doc_summary, parse
 from .processes import popen, terminate_on_sigterm
@@ -42,7 +43,7 @@ class BenchArgs:
     out: Annotated[Path | None, tyro.conf.arg(metavar="DIR")] = None
     """Folder of the reports and figures (default runs/bench-<time>)."""
     quiet: bool = False
-    """Do not echo the reports (they are still written to the folder)."""
+    """No progress bar, and do not echo the reports (they are still written to the folder)."""
 
 
 def find_benchmarks(start: Path | None = None) -> Path | None:
@@ -64,7 +65,7 @@ def _doc_line(path: Path) -> str:
     return doc.strip().splitlines()[0] if doc else str(path)
 
 
-def _run_one(path: Path, log: Path, figures: Path, quiet: bool) -> int:
+def _run_one(path: Path, log: Path, figures: Path, echo: bool) -> int:
     """Run one script from its checkout's root; tee its stdout to ``log``, its JSON figure lines to ``figures``."""
     root = path.parent.parent
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
@@ -73,9 +74,8 @@ def _run_one(path: Path, log: Path, figures: Path, quiet: bool) -> int:
             terminate_on_sigterm(proc.terminate):  # the script (and its workers) end with us
         for line in proc.stdout:
             report.write(line)
-            if not quiet:
-                sys.stdout.write(line)
-                sys.stdout.flush()
+            if echo:
+                tqdm.write(line.rstrip("\n"))   # above the progress bar, on stdout
             try:
                 record = json.loads(line)
             except ValueError:
@@ -102,10 +102,13 @@ def _bench(args: BenchArgs) -> int:
     out = args.out if args.out is not None else default_run_dir("bench")
     out.mkdir(parents=True, exist_ok=True)
     failed = []
-    for name in names:
-        print(f"== bench {name} ==", flush=True)
-        if _run_one(found[name], out / f"{name}.log", out / "figures.jsonl", args.quiet) != 0:
+    bar = tqdm(names, desc="benchmarks", unit="benchmark", disable=args.quiet)
+    for i, name in enumerate(bar, 1):
+        bar.set_postfix_str(name)
+        tqdm.write(f"== bench {name} ({i}/{len(names)}): {_doc_line(found[name])} ==")
+        if _run_one(found[name], out / f"{name}.log", out / "figures.jsonl", echo=not args.quiet) != 0:
             failed.append(name)
+    bar.close()
     print(f"bench reports in {out}")
     if failed:
         print(f"skillworks bench: failed: {', '.join(failed)}", file=sys.stderr)

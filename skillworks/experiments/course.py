@@ -39,6 +39,7 @@ from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
+from tqdm.auto import tqdm
 
 import worlds  # noqa: F401  (registers worlds/…)
 from options.learners import QLearning
@@ -61,10 +62,11 @@ SEEDS = (1, 2, 3, 4, 5)
 
 
 # --------------------------------------------------------------------------- 1. particle
-def particle(seeds=SEEDS, budget: int = 600) -> dict[str, list[float]]:
+def particle(seeds=SEEDS, budget: int = 600, progress: bool = False) -> dict[str, list[float]]:
     """Episodes to solve (∞: not within ``budget``, by default the lecture's 30 iterations × 20) for the
     lecture ES (σ form, N = 20, λ = 5, σ0 = 1) and lq-CMA-ES."""
     out: dict[str, list[float]] = {}
+    bar = tqdm(total=4 * len(seeds), desc="particle runs", leave=False, disable=not progress)
     for name, policy, x0 in (("structured", particle_structured(), np.zeros(6)),
                              ("unstructured", particle_unstructured(), np.ones(6))):
         def returns(X, policy=policy):
@@ -76,12 +78,15 @@ def particle(seeds=SEEDS, budget: int = 600) -> dict[str, list[float]]:
             for s in seeds:
                 r = O.maximize(None, make(s), max_evals=budget, batch=returns, target=SOLVED_RETURN, progress=False)
                 eps.append(float(r.solved_at) if r.solved_at else float("inf"))
+                bar.update()
             out[f"{opt_name} / {name}"] = eps
+    bar.close()
     return out
 
 
 # --------------------------------------------------------------------------- 2. mountain car
-def mountaincar(seed: int = 0, popsize: int = 100, n_elite: int = 10, max_iter: int = 10) -> dict:
+def mountaincar(seed: int = 0, popsize: int = 100, n_elite: int = 10, max_iter: int = 10,
+                progress: bool = False) -> dict:
     """Lecture ES on a linear policy for MountainCarContinuous-v0; episodes until a return > 90."""
     env = gym.make("MountainCarContinuous-v0")
     policy = LinearPolicy(2, 1)
@@ -98,12 +103,12 @@ def mountaincar(seed: int = 0, popsize: int = 100, n_elite: int = 10, max_iter: 
         return total
 
     res = O.maximize(episode_return, O.LectureES(np.ones(3), 1.0, popsize, n_elite, "sigma", seed=seed),
-                     max_iter=max_iter, target=90.0, progress=False)
+                     max_iter=max_iter, target=90.0, progress=progress)
     return {"solved_at": res.solved_at, "best_return": res.value, "episodes": res.n_evals}
 
 
 # --------------------------------------------------------------------------- 3. pendulum
-def pendulum_reinforce(episodes: int = 1000, seed: int = 0) -> dict[str, float]:
+def pendulum_reinforce(episodes: int = 1000, seed: int = 0, progress: bool = False) -> dict[str, float]:
     """Mean return of the last 10 % of episodes, REINFORCE without vs with a TD(0) value baseline."""
     feats = PeriodicFeatures()
 
@@ -116,7 +121,7 @@ def pendulum_reinforce(episodes: int = 1000, seed: int = 0) -> dict[str, float]:
         env = gym.make("worlds/Pendulum-v0")
         learner = Reinforce(env, SoftmaxPolicy(seed=seed), gamma=0.99, lr=lr, optimizer="sgd",
                             baseline=baseline, seed=seed)
-        learner.learn(env, total_episodes=episodes)
+        learner.learn(env, total_episodes=episodes, progress_bar=progress)
         tail = [s["reward_sum"] for s in learner.episode_stats[-max(1, episodes // 10):]]   # undiscounted
         out[name] = float(np.mean(tail))
     return out
@@ -181,7 +186,7 @@ def greedy_mean_length(learner: Any, episodes: int = 100, seed: int = 0) -> floa
 
 def cartpole_reinforce(seed: int = 0, episodes: int = 1000, config: ReinforceConfig = CARTPOLE_REINFORCE,
                        stop: Literal["criterion", "first_500"] = "criterion", window: int = 100,
-                       eval_episodes: int = 100) -> dict[str, Any]:
+                       eval_episodes: int = 100, progress: bool = False) -> dict[str, Any]:
     """REINFORCE with a (32,) tanh MLP on CartPole-v1 for at most ``episodes`` episodes.
 
     ``stop="criterion"`` trains until :func:`criterion_episode` (the last ``window``
@@ -203,14 +208,14 @@ def cartpole_reinforce(seed: int = 0, episodes: int = 1000, config: ReinforceCon
             return stats["steps"] < 500
         return criterion_episode(lengths[-window:], window) is None
 
-    learner.learn(env, total_episodes=episodes, callback=keep_going)
+    learner.learn(env, total_episodes=episodes, callback=keep_going, progress_bar=progress)
     first = next((i + 1 for i, n in enumerate(lengths) if n >= 500), None)
     return {"first_500_at": first, "criterion_at": criterion_episode(lengths, window),
             "episodes": len(lengths), "last_mean": float(np.mean(lengths[-window:])),
             "greedy_mean": greedy_mean_length(learner, eval_episodes, seed + 10 ** 6)}
 
 
-def cartpole(episodes: int = 1000, seed: int = 0) -> dict[str, Any]:
+def cartpole(episodes: int = 1000, seed: int = 0, progress: bool = False) -> dict[str, Any]:
     """The lean policy's mean length (100 episodes) vs REINFORCE (:func:`cartpole_reinforce`, trained to the criterion).
 
     What makes REINFORCE meet the criterion and stay (:data:`CARTPOLE_REINFORCE`): the
@@ -236,7 +241,7 @@ def cartpole(episodes: int = 1000, seed: int = 0) -> dict[str, Any]:
     & Kormushev 2018, "Time Limits in Reinforcement Learning"); the step decay damps the
     remaining noise of the single-episode updates and so cuts the slow seeds.
     """
-    res = cartpole_reinforce(seed, episodes)
+    res = cartpole_reinforce(seed, episodes, progress=progress)
     return {"lean_mean_steps": mean_length(lean_policy, 100, seed)} | {f"reinforce_{k}": v for k, v in res.items()}
 
 
@@ -248,12 +253,12 @@ def discretise(obs, n_theta: int = 24, n_omega: int = 24, omega_max: float = 8.0
     return i * n_omega + j
 
 
-def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20) -> dict:
+def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20, progress: bool = False) -> dict:
     """Tabular Q-learning (ε = 0.1, α = 0.2, γ = 0.99); greedy evaluation: final angle error over the last steps."""
     env = gym.make("worlds/Pendulum-v0", max_steps=200)
     q = QLearning(24 * 24, 3, alpha=0.2, epsilon=0.1, seed=seed)
     obs, _ = env.reset(seed=seed)
-    for _ in range(episodes):
+    for _ in tqdm(range(episodes), desc="Q-learning episodes", leave=False, disable=not progress):
         obs, _ = env.reset()
         s, done = discretise(obs), False
         while not done:
@@ -279,18 +284,18 @@ def _finite_or_none(values: Sequence[float]) -> list[float | None]:
     return [float(v) if np.isfinite(v) else None for v in values]
 
 
-def natural_pendulum(seed: int = 0, seeds: int = 5) -> dict[str, Any]:
+def natural_pendulum(seed: int = 0, seeds: int = 5, progress: bool = False) -> dict[str, Any]:
     """Episodes to the level of :mod:`.pendulum_natural` per seed (``None``: not within the budget), by method."""
-    out = pendulum_nac_vs_reinforce(seeds=tuple(range(seed + 1, seed + 1 + seeds)))
+    out = pendulum_nac_vs_reinforce(seeds=tuple(range(seed + 1, seed + 1 + seeds)), progress=progress)
     flat: dict[str, Any] = {"threshold": out["threshold"], "ratio": out.get("ratio")}
     for method in NATURAL_METHODS:
         flat[f"{method} episodes"] = _finite_or_none(out[method]["episodes"])
     return flat
 
 
-def seds_hallway(seed: int = 0, seeds: int = 5) -> dict[str, Any]:
+def seds_hallway(seed: int = 0, seeds: int = 5, progress: bool = False) -> dict[str, Any]:
     """The SEDS and DMP hallway skills' success fractions from held-out, far and door starts (:mod:`.seds_hallway`)."""
-    out = run_seds(SedsHallwayConfig(seeds=seeds, seed=seed))
+    out = run_seds(SedsHallwayConfig(seeds=seeds, seed=seed), progress=progress)
     return {k: v for k, v in out.items() if k.endswith(("_success", "_starts")) or k == "seds_fit_error_mean"}
 
 
@@ -319,13 +324,14 @@ class CourseConfig:
         check_seed(self)
 
 
-def _task(name: str, config: CourseConfig) -> dict[str, Any]:
+def _task(name: str, config: CourseConfig, progress: bool) -> dict[str, Any]:
     if name == "particle":
-        return particle(seeds=tuple(range(config.seed + 1, config.seed + 1 + config.seeds)))
+        return particle(seeds=tuple(range(config.seed + 1, config.seed + 1 + config.seeds)), progress=progress)
     if name in ("natural", "seds"):
-        return {"natural": natural_pendulum, "seds": seds_hallway}[name](seed=config.seed, seeds=config.seeds)
+        return {"natural": natural_pendulum, "seds": seds_hallway}[name](seed=config.seed, seeds=config.seeds,
+                                                                        progress=progress)
     return {"mountaincar": mountaincar, "pendulum": pendulum_reinforce, "cartpole": cartpole,
-            "qlearning": qlearning_swingup}[name](seed=config.seed)
+            "qlearning": qlearning_swingup}[name](seed=config.seed, progress=progress)
 
 
 def _lines(name: str, seconds: float, result: dict[str, Any]) -> list[str]:
@@ -360,16 +366,18 @@ def run(config: CourseConfig | None = None, run_dir: str | os.PathLike | None = 
     path = run_dir / "results.json"
     results = json.loads(path.read_text(encoding="utf-8")) if path.exists() else {}
     logged = folder.done_keys("task")
-    for name in config.tasks:
+    bar = tqdm(config.tasks, desc="course tasks", unit="task", disable=not progress)
+    for name in bar:
+        bar.set_postfix_str(name)
         if name not in results:
             t = time.perf_counter()
-            results[name] = {"seconds": 0.0, "result": _task(name, config)}
+            results[name] = {"seconds": 0.0, "result": _task(name, config, progress)}
             results[name]["seconds"] = time.perf_counter() - t
             tmp = path.with_name(path.name + ".tmp")
             tmp.write_text(json.dumps(results, indent=2, default=float) + "\n", encoding="utf-8")
             os.replace(tmp, path)
             if progress:
-                print("\n".join(_lines(name, results[name]["seconds"], results[name]["result"])), flush=True)
+                bar.write("\n".join(_lines(name, results[name]["seconds"], results[name]["result"])))
         if (name,) not in logged:
             folder.log_many(result_rows(name, results[name]["result"]) + [
                 {"task": name, "metric": "seconds", "step": 0, "value": float(results[name]["seconds"])}])

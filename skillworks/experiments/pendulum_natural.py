@@ -29,6 +29,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from tqdm.auto import tqdm
 
 import worlds  # noqa: F401  (registers worlds/…)
 from options.option import check_count
@@ -93,16 +94,22 @@ def run_method(method: str, seed: int, threshold: float = THRESHOLD, window: int
 
 
 def pendulum_nac_vs_reinforce(seeds: Sequence[int] = SEEDS, threshold: float = THRESHOLD, window: int = WINDOW,
-                              budget: int = BUDGET, methods: Sequence[str] = METHODS) -> dict[str, Any]:
+                              budget: int = BUDGET, methods: Sequence[str] = METHODS,
+                              progress: bool = False) -> dict[str, Any]:
     """Per method: episodes to the level per seed and their median; ``ratio`` = REINFORCE (baseline) / NAC."""
     out: dict[str, Any] = {"threshold": float(threshold), "window": int(window), "budget": int(budget),
                            "seeds": [int(s) for s in seeds]}
+    bar = tqdm(total=len(methods) * len(seeds), desc="natural-gradient runs", leave=False, disable=not progress)
     for method in methods:
-        runs = [run_method(method, s, threshold, window, budget) for s in seeds]
+        runs = []
+        for s in seeds:
+            runs.append(run_method(method, s, threshold, window, budget))
+            bar.update()
         eps = [r["episodes"] for r in runs]
         out[method] = {"episodes": eps, "median": float(np.median(eps)),
                        "last_window_mean": [float(np.mean(r["returns"][-window:])) for r in runs]}
     if "episodic NAC" in out and "REINFORCE with baseline" in out:
         nac, ref = out["episodic NAC"]["median"], out["REINFORCE with baseline"]["median"]
         out["ratio"] = ref / nac if np.isfinite(ref) and np.isfinite(nac) else None
+    bar.close()
     return out

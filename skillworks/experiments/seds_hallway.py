@@ -34,6 +34,7 @@ import json
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from tqdm.auto import tqdm
 
 from options.execution import run_option
 from options.option import Option
@@ -176,7 +177,7 @@ def door_starts(layout: Layout, room: int, target: Cell) -> tuple[np.ndarray, np
     return np.array(P).reshape(-1, 2), np.array(V).reshape(-1, 2)
 
 
-def run(config: SedsHallwayConfig | None = None, layout: Layout = FOUR_ROOMS) -> dict:
+def run(config: SedsHallwayConfig | None = None, layout: Layout = FOUR_ROOMS, progress: bool = False) -> dict:
     """Fit, wrap and evaluate both skills for every option and seed (module docstring); the success fractions.
 
     ``<kind>_<where>_success`` pools every option and seed (``kind``: ``seds``, ``dmp``;
@@ -194,7 +195,8 @@ def run(config: SedsHallwayConfig | None = None, layout: Layout = FOUR_ROOMS) ->
     hits = {(kind, where): [] for kind in KINDS for where in WHERE}
     per_seed = {key: [] for key in hits}
     fit_errors = []
-    for seq in np.random.SeedSequence(config.seed).spawn(config.seeds):
+    seeds = np.random.SeedSequence(config.seed).spawn(config.seeds)
+    for seq in tqdm(seeds, desc="SEDS and DMP seeds", leave=False, disable=not progress):
         rng = np.random.default_rng(seq)
         this = {key: [] for key in hits}
         for index in config.options:
