@@ -8,12 +8,23 @@ started with ``--block`` as the leader of a new session, which holds every proce
 cluster (GCS, raylet, agents, and the workers, each in a process group of its own): teardown
 sends ``SIGTERM`` to the leader, then ``SIGKILL`` to each process of the session still there,
 and checks with ``ps`` that none is left.
+
+Authentication: Ray 2.61 authenticates every cluster with a token, and ``ray start --head``
+refuses to start without one (Ray's documentation, "Ray token authentication": clusters not
+started by ``ray.init()`` need a token made beforehand with ``ray get-auth-token --generate``).
+The cluster here is set up as the README tells a user to: a HOME of its own, new and empty
+(no ``~/.ray``, whatever this machine ran before), ``ray get-auth-token --generate`` in it, then
+``ray start --head`` and every client with that HOME, so they share ``~/.ray/auth_token``.
+Variables that would bypass it (``RAY_ADDRESS``, ``RAY_AUTH_*``) are removed.  Turning
+authentication off (``RAY_AUTH_MODE=disabled``) would test a setup the README does not describe.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import re
+import shlex
 import shutil
 import signal
 import socket
@@ -109,19 +120,39 @@ def cluster_processes(session: int, temp_dir: Path) -> list[tuple[int, str]]:
 class Cluster:
     address: str
     session: int               # session of the head's ``ray start --block``: every process of the cluster
+    env: dict[str, str]        # the environment of the head and of its clients (HOME holds the token)
 
 
-def start_head(temp_dir: Path) -> tuple[subprocess.Popen, str]:
-    """``ray start --head --block`` on a free port, as the leader of a new session."""
-    ray_cli = shutil.which("ray", path=str(Path(sys.executable).parent)) or shutil.which("ray")
-    if ray_cli is None:
+def ray_cli() -> str:
+    path = shutil.which("ray", path=str(Path(sys.executable).parent)) or shutil.which("ray")
+    if path is None:
         pytest.skip("the ray command is not on PATH")
+    return path
+
+
+def ray_env(home: Path) -> dict[str, str]:
+    """This process's environment with ``HOME=home`` and none of Ray's address or token variables."""
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS" and not k.startswith("RAY_AUTH")}
+    home.mkdir(parents=True, exist_ok=True)
+    return {**env, "HOME": str(home), "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "RAY_USAGE_STATS_ENABLED": "0"}
+
+
+def generate_token(env: dict[str, str]) -> str:
+    """``ray get-auth-token --generate`` (the README's line) in ``env``'s HOME: the token it printed."""
+    out = subprocess.run([ray_cli(), "get-auth-token", "--generate"], env=env, capture_output=True, text=True,
+                         timeout=60, check=True)
+    token = (Path(env["HOME"]) / ".ray" / "auth_token").read_text().strip()
+    assert out.stdout.strip() == token and token
+    return token
+
+
+def start_head(temp_dir: Path, env: dict[str, str]) -> tuple[subprocess.Popen, str]:
+    """``ray start --head --block`` on a free port, as the leader of a new session."""
     port = free_port()
-    command = [ray_cli, "start", "--head", "--block", "--node-ip-address", "127.0.0.1", "--port", str(port),
+    command = [ray_cli(), "start", "--head", "--block", "--node-ip-address", "127.0.0.1", "--port", str(port),
                "--ray-client-server-port", str(free_port()), "--num-cpus", "2", "--disable-usage-stats",
                "--include-dashboard", "false", "--include-log-monitor", "false",
                "--object-store-memory", str(100 * 2**20), "--temp-dir", str(temp_dir)]
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "RAY_USAGE_STATS_ENABLED": "0"}
     log = open(temp_dir / "ray-start.log", "wb")
     head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     log.close()
@@ -166,10 +197,12 @@ def cluster(tmp_path_factory):
     base = tmp_path_factory.mktemp("ray")
     own_temp = len(str(base)) + SESSION_SOCKET_CHARS > SOCKET_PATH_MAX
     temp_dir = Path(tempfile.mkdtemp(prefix="swray-")) if own_temp else base
-    head, address = start_head(temp_dir)
+    env = ray_env(base / "home")
+    generate_token(env)
+    head, address = start_head(temp_dir, env)
     try:
         wait_ready(head, temp_dir)
-        yield Cluster(address, head.pid)
+        yield Cluster(address, head.pid, env)
     finally:
         stop_head(head)
         left = cluster_processes(head.pid, temp_dir)
@@ -200,11 +233,15 @@ def write_spec(folder: Path, calls_dir: Path) -> Path:
     return path
 
 
-def start_sweep(spec: Path, out: Path, *extra: str) -> subprocess.Popen:
+def with_root(env: dict[str, str]) -> dict[str, str]:
+    """``env`` with this checkout first on PYTHONPATH (the swept example lives in the tests)."""
+    path = os.pathsep.join([str(ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
+    return {**env, "PYTHONPATH": path}
+
+
+def start_sweep(spec: Path, out: Path, *extra: str, env: dict[str, str]) -> subprocess.Popen:
     """``python -m skillworks.sweep`` (the command line ``skillworks ablate FILE`` also runs) as a subprocess."""
-    path = os.pathsep.join([str(ROOT)] + [p for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p])
-    env = {**os.environ, "PYTHONPATH": path, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
-           "RAY_USAGE_STATS_ENABLED": "0"}
+    env = with_root(env)
     return subprocess.Popen([sys.executable, "-m", "skillworks.sweep", str(spec), "--out", str(out), "--quiet",
                              "--no-tensorboard", *extra],
                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -244,9 +281,11 @@ class Sweeps:
 @pytest.fixture(scope="module")
 def sweeps(cluster, tmp_path_factory) -> Sweeps:
     base = tmp_path_factory.mktemp("sweeps")
-    local = start_sweep(write_spec(base / "local-spec", base / "local-calls"), base / "local", "--workers", "2")
+    local = start_sweep(write_spec(base / "local-spec", base / "local-calls"), base / "local", "--workers", "2",
+                        env=cluster.env)
     ray_spec = write_spec(base / "ray-spec", base / "ray-calls")
-    driver = start_sweep(ray_spec, base / "ray", "--backend", "ray", "--ray-address", cluster.address)
+    driver = start_sweep(ray_spec, base / "ray", "--backend", "ray", "--ray-address", cluster.address,
+                         env=cluster.env)
     outputs = {}
     try:
         killed = kill_a_running_worker(base / "ray-calls", cluster.session, driver)
@@ -350,3 +389,77 @@ def test_ray_backend_rejects_a_negative_retry_count():
 
     with pytest.raises(ValueError, match="max_retries must be an int ≥ 0, got -1"):
         RayBackend(None, None, max_retries=-1)
+
+
+# --------------------------------------------------------------------------- addresses and tokens
+
+def test_a_sweep_at_an_address_where_nothing_listens_stops_at_once_naming_it(tmp_path):
+    spec = write_spec(tmp_path / "spec", tmp_path / "calls")
+    address = f"127.0.0.1:{free_port()}"             # bound, then released: nothing listens there
+    start = time.monotonic()
+    driver = start_sweep(spec, tmp_path / "out", "--backend", "ray", "--ray-address", address,
+                         env=ray_env(tmp_path / "home"))
+    stdout, stderr = driver.communicate(timeout=60)
+    assert time.monotonic() - start < 30
+    assert driver.returncode == 2
+    lines = stderr.strip().splitlines()
+    assert len(lines) == 1 and f"no Ray cluster at {address}" in lines[0], stderr
+    assert not (tmp_path / "out").exists()            # refused before anything is written
+
+
+@pytest.mark.parametrize("address, message", [
+    ("head", "is not host:port, ray://host:port or auto"),
+    ("ray://head:port", "is not host:port, ray://host:port or auto"),
+])
+def test_a_malformed_ray_address_is_a_config_error(address, message):
+    from skillworks.sweep.backends import check_ray_address
+    from skillworks.sweep.spec import SweepConfigError
+
+    with pytest.raises(SweepConfigError, match=re.escape(message)):
+        check_ray_address(address)
+
+
+@pytest.mark.slow
+@requires_ray
+def test_a_client_without_the_clusters_token_is_refused_in_one_line(cluster, tmp_path):
+    spec = write_spec(tmp_path / "spec", tmp_path / "calls")
+    driver = start_sweep(spec, tmp_path / "out", "--backend", "ray", "--ray-address", cluster.address,
+                         env=ray_env(tmp_path / "home-without-token"))
+    stdout, stderr = driver.communicate(timeout=60)
+    assert driver.returncode == 2, stderr[-3000:]
+    lines = [line for line in stderr.splitlines() if line.startswith("python -m skillworks.sweep: error:")]
+    assert len(lines) == 1 and f"the Ray cluster at {cluster.address}: token authentication failed" in lines[0]
+    assert "ray get-auth-token --generate" in lines[0]
+    assert not list(calls(tmp_path / "calls"))        # no run started
+
+
+def readme_ray_lines() -> list[str]:
+    """The README's Ray block: its ``ray …`` and ``skillworks …`` lines, comments dropped."""
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    blocks = [b for b in re.findall(r"```bash\n(.*?)```", text, re.S) if "--backend ray" in b]
+    assert len(blocks) == 1, "the README has one block of Ray commands"
+    return [" ".join(shlex.split(line, comments=True)) for line in blocks[0].splitlines() if line.strip()]
+
+
+def test_the_readme_ray_block_makes_a_token_starts_a_head_and_runs_a_suite():
+    lines = readme_ray_lines()
+    assert lines[0] == "ray get-auth-token --generate"
+    assert lines[1].startswith("ray start --head --port 6379")
+    assert lines[2].startswith("skillworks ablate") and "--ray-address <head-ip>:6379" in lines[2]
+
+
+@pytest.mark.slow
+@requires_ray
+def test_the_readme_sweep_line_runs_on_the_cluster(cluster, tmp_path):
+    """The README's ``skillworks ablate … --ray-address <head-ip>:6379``, the address made this cluster's,
+    one seed: every variant of the suite has its row."""
+    line = readme_ray_lines()[2].replace("<head-ip>:6379", cluster.address)
+    argv = shlex.split(line)[1:] + ["--seeds", "1", "--out", str(tmp_path / "sweep"), "--quiet", "--no-tensorboard"]
+    code = ("import sys; from skillworks.cli import main; sys.exit(main(sys.argv[1:]))")
+    out = subprocess.run([sys.executable, "-c", code, *argv], env=with_root(cluster.env), capture_output=True,
+                         text=True, timeout=600)
+    assert out.returncode == 0, out.stderr[-3000:]
+    from skillworks.experiments.ablations import SUITES
+
+    variants = {str(r["variant"]) for r in CsvLog(tmp_path / "sweep" / "results.csv").rows()}
+    assert variants == set(SUITES[argv[1]]["variants"])

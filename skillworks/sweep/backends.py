@@ -12,20 +12,53 @@ Both have ``submit(task)``, ``wait() -> replies``, ``pending`` and ``close(abort
 from __future__ import annotations
 
 import os
+import socket
 import sys
 import time
 from pathlib import Path
+from urllib.parse import urlsplit
 from typing import Any
 
 from .spec import SweepConfigError
 from .tasks import Task, execute, worker_init
 
-__all__ = ["RAY_MAX_RETRIES", "LocalBackend", "RayBackend"]
+__all__ = ["RAY_MAX_RETRIES", "RAY_CONNECT_TIMEOUT", "LocalBackend", "RayBackend", "check_ray_address"]
 
 RAY_MAX_RETRIES = 3
 """Times Ray re-runs a task whose worker died (system failure: killed worker, lost node) before
 the runner is told the attempt failed: Ray's ``max_retries`` task option (Ray documentation,
 "Task Fault Tolerance", docs.ray.io/en/latest/ray-core/fault_tolerance/tasks.html)."""
+
+RAY_CONNECT_TIMEOUT = 5.0
+"""Seconds :func:`check_ray_address` waits for a TCP connection to a cluster's address."""
+
+RAY_TOKEN_HINT = ("Ray 2.61+ authenticates every cluster with a token: run `ray get-auth-token --generate` on the "
+                  "head before `ray start`, and give every node and client the same token (~/.ray/auth_token, "
+                  "or RAY_AUTH_TOKEN)")
+
+
+def check_ray_address(address: str | None, timeout: float = RAY_CONNECT_TIMEOUT) -> None:
+    """A :class:`SweepConfigError` naming ``address`` when nothing accepts a TCP connection there.
+
+    ``ray.init(address="host:port")`` retries a cluster that is not there for minutes, so
+    ``host:port`` and ``ray://host:port`` are tried first with a plain socket for ``timeout``
+    seconds.  ``None`` (start Ray here) and ``auto`` (Ray finds the cluster of this machine,
+    and says at once when there is none) are left to Ray.
+    """
+    if address is None or address == "auto":
+        return
+    parts = urlsplit(address if "://" in address else f"ray://{address}")
+    try:
+        host, port = parts.hostname, parts.port
+    except ValueError:
+        host, port = None, None
+    if not host or port is None:
+        raise SweepConfigError(f"--ray-address {address!r} is not host:port, ray://host:port or auto")
+    try:
+        socket.create_connection((host, port), timeout=timeout).close()
+    except OSError as e:
+        raise SweepConfigError(f"no Ray cluster at {address}: {e.strerror or type(e).__name__} "
+                               f"(is `ray start --head` running there?)") from None
 
 
 def _preimport() -> None:
@@ -172,7 +205,11 @@ class RayBackend:
                 kwargs["address"] = address
             elif workers:
                 kwargs["num_cpus"] = workers
-            ray.init(log_to_driver=False, configure_logging=False, **kwargs)
+            try:
+                ray.init(log_to_driver=False, configure_logging=False, **kwargs)
+            except ray.exceptions.AuthenticationError as e:
+                where = f"the Ray cluster at {address}" if address else "Ray on this machine"
+                raise SweepConfigError(f"{where}: token authentication failed ({RAY_TOKEN_HINT})") from e
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(execute)
         self._refs: dict[Any, Task] = {}
 

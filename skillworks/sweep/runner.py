@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from ..runs import CsvLog, RunFolder
-from .backends import LocalBackend, RayBackend
+from .backends import LocalBackend, RayBackend, check_ray_address
 from .spec import SweepConfigError, SweepSpec, init_fields
 from .summary import summarize
 from .tasks import Task
@@ -63,6 +63,8 @@ class Sweep:
         run executed now (overhead = the worker's time outside ``run()`` plus the runner's
         handling of the result).
         """
+        if self.backend == "ray":
+            check_ray_address(self.ray_address)  # before anything is written: a wrong address is a config error
         # refuses another spec, and (lock on <out>/.lock, held until the end) a second sweep into this folder
         with RunFolder(self.out, self.spec.to_dict(), tensorboard=False):
             return self._run()
