@@ -121,6 +121,7 @@ class Cluster:
     address: str
     session: int               # session of the head's ``ray start --block``: every process of the cluster
     env: dict[str, str]        # the environment of the head and of its clients (HOME holds the token)
+    client_address: str        # ray://127.0.0.1:<port> of the head's Ray Client server
 
 
 def ray_cli() -> str:
@@ -146,17 +147,17 @@ def generate_token(env: dict[str, str]) -> str:
     return token
 
 
-def start_head(temp_dir: Path, env: dict[str, str]) -> tuple[subprocess.Popen, str]:
-    """``ray start --head --block`` on a free port, as the leader of a new session."""
-    port = free_port()
+def start_head(temp_dir: Path, env: dict[str, str]) -> tuple[subprocess.Popen, str, str]:
+    """``ray start --head --block`` on free ports, as the leader of a new session: its address and Ray Client's."""
+    port, client_port = free_port(), free_port()
     command = [ray_cli(), "start", "--head", "--block", "--node-ip-address", "127.0.0.1", "--port", str(port),
-               "--ray-client-server-port", str(free_port()), "--num-cpus", "2", "--disable-usage-stats",
+               "--ray-client-server-port", str(client_port), "--num-cpus", "2", "--disable-usage-stats",
                "--include-dashboard", "false", "--include-log-monitor", "false",
                "--object-store-memory", str(100 * 2**20), "--temp-dir", str(temp_dir)]
     log = open(temp_dir / "ray-start.log", "wb")
     head = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT, env=env, start_new_session=True)
     log.close()
-    return head, f"127.0.0.1:{port}"
+    return head, f"127.0.0.1:{port}", f"ray://127.0.0.1:{client_port}"
 
 
 def wait_ready(head: subprocess.Popen, temp_dir: Path, timeout: float = 60.0) -> None:
@@ -199,10 +200,10 @@ def cluster(tmp_path_factory):
     temp_dir = Path(tempfile.mkdtemp(prefix="swray-")) if own_temp else base
     env = ray_env(base / "home")
     generate_token(env)
-    head, address = start_head(temp_dir, env)
+    head, address, client_address = start_head(temp_dir, env)
     try:
         wait_ready(head, temp_dir)
-        yield Cluster(address, head.pid, env)
+        yield Cluster(address, head.pid, env, client_address)
     finally:
         stop_head(head)
         left = cluster_processes(head.pid, temp_dir)
@@ -450,16 +451,35 @@ def test_the_readme_ray_block_makes_a_token_starts_a_head_and_runs_a_suite():
 
 @pytest.mark.slow
 @requires_ray
-def test_the_readme_sweep_line_runs_on_the_cluster(cluster, tmp_path):
-    """The README's ``skillworks ablate … --ray-address <head-ip>:6379``, the address made this cluster's,
-    one seed: every variant of the suite has its row."""
-    line = readme_ray_lines()[2].replace("<head-ip>:6379", cluster.address)
-    argv = shlex.split(line)[1:] + ["--seeds", "1", "--out", str(tmp_path / "sweep"), "--quiet", "--no-tensorboard"]
-    code = ("import sys; from skillworks.cli import main; sys.exit(main(sys.argv[1:]))")
-    out = subprocess.run([sys.executable, "-c", code, *argv], env=with_root(cluster.env), capture_output=True,
-                         text=True, timeout=600)
-    assert out.returncode == 0, out.stderr[-3000:]
-    from skillworks.experiments.ablations import SUITES
+def test_every_documented_cluster_line_runs_on_the_cluster(cluster, tmp_path):
+    """Each ``--ray-address <head-ip>…`` line of the README and the docs, with this cluster's address
+    (``ray://`` through its Ray Client port), run small (:func:`tests.doc_lines.small`: one seed) in a
+    folder holding the ``my.toml`` the sweep guide wrote a few lines before: every variant has its row."""
+    from tests.doc_lines import cli_lines, small
 
-    variants = {str(r["variant"]) for r in CsvLog(tmp_path / "sweep" / "results.csv").rows()}
-    assert variants == set(SUITES[argv[1]]["variants"])
+    lines = [line for line in cli_lines() if line.has_placeholder]
+    assert len(lines) >= 2
+    work = tmp_path / "work"
+    work.mkdir()
+    env = {**with_root(cluster.env), "PATH": os.pathsep.join([str(Path(sys.executable).parent), os.environ["PATH"]])}
+    made = subprocess.run(["skillworks", "ablate", "hallway-options", "--print"], cwd=work, env=env,
+                          capture_output=True, text=True, check=True)
+    (work / "my.toml").write_text(made.stdout)
+    failures = []
+    for i, line in enumerate(lines):
+        words = [w.replace("ray://<head-ip>:10001", cluster.client_address).replace("<head-ip>:6379", cluster.address)
+                 for w in small(line)]
+        out_dir = work / f"sweep-{i}"
+        words = [w for w in words if w != "--out"]                  # each line into a folder of its own
+        if line.option("--out"):
+            words.remove(line.option("--out"))
+        out = subprocess.run(words + ["--out", str(out_dir), "--quiet", "--no-tensorboard"], cwd=work, env=env,
+                             capture_output=True, text=True, timeout=600)
+        if out.returncode != 0:
+            failures.append(f"{line}\n  exit {out.returncode}: {out.stderr[-2000:]}")
+            continue
+        spec = json.loads((out_dir / "config.json").read_text())
+        rows = {(str(r["variant"]), int(r["seed"])) for r in CsvLog(out_dir / "results.csv").rows()}
+        if rows != {(v, s) for v in spec["variants"] for s in spec["seeds"]}:
+            failures.append(f"{line}\n  rows {sorted(rows)}")
+    assert not failures, "\n".join(failures)
