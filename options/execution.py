@@ -13,8 +13,9 @@ that intra-option learners consume.  If ``π_o`` returns another option, that
 option is run to its own termination (options call options) and its steps
 join the caller's trace and duration.
 
-Budgets and truncation belong here and nowhere else: a transition cut by
-``max_steps`` (the episode's step budget) is ``truncated``, as is one whose
+Budgets and truncation belong here and nowhere else: a transition that spends
+``max_steps`` (the episode's step budget) is ``truncated`` — also when the option
+would have ended on that step anyway (its time limit, ``β_o``) — as is one whose
 world truncated.  The end of an option's own ``time_limit`` is an ordinary
 option termination, not a truncation.
 
@@ -115,10 +116,10 @@ def run_option(env, obs: Any, option: Option, gamma: float, rng: np.random.Gener
         obs = next_obs
         if terminated or truncated:
             break
-        if limit is not None and len(rewards) >= limit:
-            break
         if max_steps is not None and len(rewards) >= max_steps:
-            truncated = True
+            truncated = True     # the episode's budget is spent: cut here, also where the option would end now
+            break
+        if limit is not None and len(rewards) >= limit:
             break
         beta = option.termination(obs)
         if beta >= 1.0 or (beta > 0.0 and rng.random() < beta):

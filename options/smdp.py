@@ -62,11 +62,9 @@ def run_decisions(env: OptionsEnv, choose: Callable[[Any, np.ndarray], int],
     while True:
         budget = None if max_steps is None else max_steps - env.steps
         _, _, terminated, truncated, info = env.execute(o, max_steps=budget)
-        t = env.transition
+        t = env.transition          # truncated when the budget ran out in it (run_option decides)
         ret += disc * t.reward
         disc *= t.discount
-        if budget is not None and env.steps >= max_steps and not terminated:
-            truncated = True        # the budget ran out as the option ended: the episode is cut here
         done = terminated or truncated
         next_mask = info["action_mask"]
         if observe is not None:

@@ -13,7 +13,10 @@ from options.env import OptionsEnv
 from options.execution import RunawayOptionError
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.option import InitiationError, Option
-from options.smdp import evaluate
+from options.gradient import OptionPolicyGradient
+from options.representations import Tabular
+from options.smdp import evaluate, run_decisions
+from options.values import TD0, MonteCarlo
 from options.regions import hallway_regions, predicate
 from worlds.layouts import FOUR_ROOMS as L
 
@@ -109,6 +112,58 @@ def test_execute_budget_cuts_the_option_and_truncates():
     assert np.isclose(env.transition.discount, GAMMA ** 2)   # a cut is not a termination: it bootstraps
     with pytest.raises(ValueError, match="max_steps"):
         env.execute(0, max_steps=0)
+
+
+def test_a_budget_spent_as_the_option_ends_truncates_its_transition():
+    # 'right 1' ends on its own time limit after 1 step; a budget of exactly 1 step cuts the episode there too
+    env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
+    env.reset(seed=0)
+    obs, r, term, trunc, info = env.execute(2, max_steps=1)
+    assert obs == 1 and trunc and not term and env.transition.truncated and env.transition.k == 1
+    obs, r, term, trunc, info = env.execute(0, max_steps=2)  # 'right to x3' from 1 ends (β) at 3 as the budget does
+    assert obs == 3 and trunc and env.transition.truncated
+    env.reset(seed=0)
+    env.execute(2, max_steps=2)                              # the option ends before the budget: not a cut
+    assert not env.transition.truncated and env.transition.k == 1
+
+
+def cut_episode() -> tuple[list, dict]:
+    """One episode of 'right 1' (time limit 1) under a 3-step budget: 0 → 1 → 2 → 3, cut at 3 (not terminal)."""
+    env = OptionsEnv(Chain(), chain_options(), GAMMA, observation=ChainState())
+    seen = []
+
+    def observe(t, next_mask, done, trace):
+        seen.append(t)
+        return None if done else 2
+
+    stats = run_decisions(env, lambda obs, mask: 2, observe, seed=0, max_steps=3)
+    return seen, stats
+
+
+def test_an_episode_cut_by_run_decisions_hands_learners_a_truncated_transition():
+    seen, stats = cut_episode()
+    assert [(t.obs, t.next_obs, t.k) for t in seen] == [(0, 1, 1), (1, 2, 1), (2, 3, 1)]
+    assert stats["truncated"] and not stats["success"] and stats["steps"] == 3
+    assert [t.truncated for t in seen] == [False, False, True] and not any(t.terminated for t in seen)
+
+
+def test_monte_carlo_bootstraps_a_cut_episode_from_the_value_of_where_it_was_cut():
+    seen, _ = cut_episode()
+    c = 5.0
+    mc = MonteCarlo(Tabular(10), alpha=1.0)
+    mc.representation.weights[3] = c                         # v(3), the state the episode was cut in
+    for t in seen:
+        mc.update(t)
+    assert mc.value(2) == pytest.approx(GAMMA * c)           # G = 0 + γ v(3), not 0 (a terminal cut)
+    assert mc.value(0) == pytest.approx(GAMMA ** 3 * c)
+
+
+def test_the_option_policy_gradient_bootstraps_a_cut_episode_from_its_baseline():
+    seen, _ = cut_episode()
+    b = 2.0
+    learner = OptionPolicyGradient(3, 10, baseline=TD0(Tabular(10, initial=b), alpha=0.5), seed=0)
+    adv = learner.update_episode(seen, [None] * 3)            # advantages from the baseline before its update
+    assert adv == pytest.approx([GAMMA ** 3 * b - b, GAMMA ** 2 * b - b, GAMMA * b - b])   # G_t = γ^{3−t} v(3) − v(s_t)
 
 
 def test_a_never_terminating_option_raises_the_cap_error_naming_it():
