@@ -114,7 +114,7 @@ def test_course_run_logs_each_task_as_tensorboard_scalars_once(tmp_path, monkeyp
     from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
     fake = {"lean_mean_steps": 42.0, "reinforce_criterion_at": 300, "reinforce_first_500_at": None}
-    monkeypatch.setattr(course, "cartpole", lambda seed: fake)
+    monkeypatch.setattr(course, "cartpole", lambda seed, progress: fake)
     config = course.CourseConfig(tasks=("cartpole",))
     course.run(config, tmp_path, progress=False)
     course.run(config, tmp_path, progress=False)                              # resumed: nothing logged twice
@@ -214,7 +214,7 @@ def test_the_natural_task_flattens_to_metric_rows_with_unreached_levels_left_out
             "episodic NAC": {"episodes": [22.0, 20.0], "median": 21.0},
             "REINFORCE with baseline": {"episodes": [700.0, 640.0], "median": 670.0},
             "REINFORCE without baseline": {"episodes": [float("inf"), float("inf")], "median": float("inf")}}
-    monkeypatch.setattr(course, "pendulum_nac_vs_reinforce", lambda seeds: fake)
+    monkeypatch.setattr(course, "pendulum_nac_vs_reinforce", lambda seeds, progress: fake)
     flat = course.natural_pendulum(seed=0, seeds=2)
     assert flat["REINFORCE without baseline episodes"] == [None, None]
     rows = course.result_rows("natural", flat)

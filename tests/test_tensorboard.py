@@ -193,7 +193,7 @@ def test_course_passes_tensorboard_to_its_folder(tmp_path, monkeypatch):
     holds no scalars."""
     from skillworks.experiments import course
 
-    monkeypatch.setattr(course, "_task", lambda name, config: {"x": [1.0]})
+    monkeypatch.setattr(course, "_task", lambda name, config, progress: {"x": [1.0]})
     course.run(course.CourseConfig(tasks=("qlearning",)), tmp_path / "on", progress=False)
     assert events(tmp_path / "on")
     course.run(course.CourseConfig(tasks=("qlearning",)), tmp_path / "off", progress=False, tensorboard=False)
