@@ -89,7 +89,7 @@ def run(job: tuple[str, str, int, int]) -> tuple[str, str, int, float, float]:
         from skills.ddpg import DDPG
 
         learner = DDPG(env, seed=seed, **HYPER).learn(env, total_steps=budget)
-        act = lambda obs: learner.predict(obs)[0]  # noqa: E731
+        act = lambda obs: learner.predict(obs, deterministic=True)[0]  # noqa: E731
     else:
         from stable_baselines3 import DDPG as PeerDDPG
         from stable_baselines3.common.noise import NormalActionNoise

@@ -162,11 +162,18 @@ class OptionPolicyGradient(OptionLearner):
         p = self.policy.probs(obs, mask)
         return int(np.searchsorted(np.cumsum(p), self.rng.random() * p.sum(), side="right").clip(0, len(p) - 1))
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+    def _predict(self, observation: Any, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[int, None]:
         """``(most probable available option, None)`` (lowest index among ties), or a sample."""
         if not deterministic:
-            return self.act(obs, mask), None
-        return int(np.argmax(self.policy.probs(obs, mask))), None
+            return self.act(observation, mask), None
+        return int(np.argmax(self.policy.probs(observation, mask))), None
+
+    def observation_ndim(self) -> int | None:
+        """0 for integer states; with features, the axes of the observations it learned on (``None`` before)."""
+        if self.policy.tabular:
+            return 0
+        return None if self.observation_shape is None else len(self.observation_shape)
 
     # -- learning
     def begin_episode(self) -> None:

@@ -336,11 +336,12 @@ class IntraOptionQLearning(_IntraBase, OptionLearner):
         s = self._state(obs)
         return self.selection.select(self.q[s], self.tables.init[s] if mask is None else mask, self.rng)
 
-    def predict(self, obs: int, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+    def _predict(self, observation: int, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[int, None]:
         """``(greedy available option, None)`` (lowest index among ties), or :meth:`act`."""
         if not deterministic:
-            return self.act(obs, mask), None
-        s = self._state(obs)
+            return self.act(observation, mask), None
+        s = self._state(observation)
         return greedy(self.q[s], self.tables.init[s] if mask is None else mask), None
 
     def check_env(self, env: Any) -> None:

@@ -465,10 +465,11 @@ class RankPosterior(OptionLearner):
     def act(self, obs: Any, mask: np.ndarray | None = None) -> int:
         return self._choose(obs, mask, sampled=True)
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+    def _predict(self, observation: Any, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[int, None]:
         """``(option, None)``: the posterior's best dish (class docstring), or with ``deterministic=False``
         the current sample's."""
-        return self._choose(obs, mask, sampled=not deterministic), None
+        return self._choose(observation, mask, sampled=not deterministic), None
 
     def greedy(self, obs: Any, mask: np.ndarray | None = None) -> int:
         """:meth:`predict`'s option, for :func:`options.smdp.run_decisions`."""

@@ -152,11 +152,12 @@ class _TabularQ(OptionLearner):
         """Behaviour policy (ε-greedy or softmax) restricted to ``mask``."""
         return self.selection.select(self.q_values(obs), mask, self.rng)
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[int, None]:
+    def _predict(self, observation: Any, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[int, None]:
         """``(greedy option, None)`` (lowest index among ties) or, with ``deterministic=False``, :meth:`act`."""
         if not deterministic:
-            return self.act(obs, mask), None
-        return greedy(self.q_values(obs), mask), None
+            return self.act(observation, mask), None
+        return greedy(self.q_values(observation), mask), None
 
     def greedy(self, obs: Any, mask: np.ndarray | None = None) -> int:
         """Greedy action, ties broken at random by the learner's generator."""
@@ -296,6 +297,10 @@ class LinearQLearning(_TabularQ):
     def q(self) -> np.ndarray:
         """The weights ``[n_features, n_options]`` (in the place of the tabular learner's table)."""
         return self.weights
+
+    def observation_ndim(self) -> int | None:
+        """Axes of the observations of the env it learned on; ``None`` (never a batch) before it learned."""
+        return None if self.observation_shape is None else len(self.observation_shape)
 
     def _x(self, obs: Any) -> np.ndarray:
         x = np.asarray(self.features(obs), dtype=float).ravel()

@@ -5,7 +5,8 @@ Every learner — tabular or neural, primitive-level or option-level — is a
 by masks)::
 
     learner.learn(env, total_steps=None, total_episodes=None, callback=None, progress_bar=False) -> learner
-    learner.predict(obs, mask=None, deterministic=True) -> (action, state)
+    learner.predict(observation, state=None, episode_start=None, deterministic=False, action_masks=None)
+        -> (action, state)
     learner.save(path);  Class.load(path, **code) -> learner
 
 * ``learn`` runs until ``total_steps`` primitive steps or ``total_episodes``
@@ -13,11 +14,17 @@ by masks)::
   last episode is cut (``truncated``) when the step budget runs out inside it.  An
   option-level learner's ``env`` is an :class:`options.env.OptionsEnv`: its actions
   are options.  ``learn`` may be called again to continue learning.
-* ``predict`` returns ``(action, state)``: ``state`` is ``None`` for memoryless
-  learners and the running option for call-and-return ones (option-critic), which
-  take it back through the keyword ``state=``.  ``mask`` (``bool[n]``) restricts the
-  choice to the allowed actions or options; a learner whose actions cannot be
-  masked (continuous ones) raises ``ValueError`` when given one.
+* ``predict`` has stable-baselines3's signature and sb3-contrib's ``action_masks``
+  keyword, so that SB3's ``evaluate_policy`` (and the maskable one) drive every learner.
+  It returns ``(action, state)``: ``state`` is ``None`` for memoryless learners and the
+  running option for call-and-return ones (option-critic), which take it back through
+  ``state=``; ``episode_start=True`` drops it.  ``action_masks`` (``bool[n]``) restricts
+  the choice to the allowed actions or options; a learner whose actions cannot be
+  masked (continuous ones) raises ``ValueError`` when given one.  ``deterministic``
+  defaults to ``False`` (a sample of the behaviour policy), as in SB3.  A batch — one
+  more leading axis than the learner's observations (:meth:`Learner.observation_ndim`),
+  as a vectorised env hands it — gives a batch of actions, of states (or ``None``) and
+  takes a batch of masks and of ``episode_start`` flags.
 * ``callback(stats)`` is called after every episode with that episode's
   statistics; returning ``False`` (and only ``False``) stops ``learn`` at once.
 * Per-episode statistics are dictionaries with at least the keys of
@@ -58,6 +65,7 @@ from .option import check_count, check_gamma, check_natural, check_positive  # n
 
 __all__ = [
     "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered", "check_mask",
+    "env_observation_ndim",
     "optimizer_state", "load_optimizer_state",
 ]
 
@@ -162,9 +170,46 @@ class Learner(ABC):
               callback: Callback | None = None, progress_bar: bool = False) -> Learner:
         """Learn on ``env`` until the budget is spent or ``callback`` returns ``False``; return ``self``."""
 
+    batched_predict: ClassVar[bool] = False
+    """``True`` where :meth:`_predict` takes a whole batch of observations (and masks) at once."""
+
+    def predict(self, observation: Any, state: Any = None, episode_start: Any = None, deterministic: bool = False,
+                action_masks: Any = None) -> tuple[Any, Any]:
+        """``(action, state)`` for one observation or a batch of them (stable-baselines3's ``predict``).
+
+        A batch is an observation with one more leading axis than :meth:`observation_ndim`;
+        its actions come back as an array, its states as an array (``None`` where every
+        state is ``None``), and ``state``, ``episode_start`` and ``action_masks`` are read
+        per row.  ``episode_start`` (true for a row) drops that row's ``state``.
+        """
+        ndim = self.observation_ndim()
+        if ndim is None or np.ndim(observation) <= ndim:
+            fresh = episode_start is not None and bool(np.any(episode_start))
+            return self._predict(observation, None if fresh else state, deterministic, action_masks)
+        n = len(observation)
+        starts = np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
+        states = [None] * n if state is None else list(state)
+        if len(states) != n:
+            raise ValueError(f"state holds {len(states)} entries for a batch of {n} observations")
+        if self.batched_predict and state is None:
+            return self._predict(observation, None, deterministic, action_masks)
+        masks = [None] * n if action_masks is None else list(np.asarray(action_masks))
+        if len(masks) != n:
+            raise ValueError(f"action_masks holds {len(masks)} masks for a batch of {n} observations")
+        pairs = [self._predict(observation[i], None if starts[i] else states[i], deterministic, masks[i])
+                 for i in range(n)]
+        actions = np.asarray([a for a, _ in pairs])
+        new_states = [s for _, s in pairs]
+        return actions, None if all(s is None for s in new_states) else np.asarray(new_states)
+
     @abstractmethod
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[Any, Any]:
-        """``(action, state)`` for ``obs`` (see the module docstring)."""
+    def _predict(self, observation: Any, state: Any, deterministic: bool, mask: np.ndarray | None) -> tuple[Any, Any]:
+        """``(action, state)`` for one observation (or a batch, where :attr:`batched_predict`)."""
+
+    def observation_ndim(self) -> int | None:
+        """Axes of one observation (0: an integer state, the default); ``None`` when the learner cannot tell,
+        and :meth:`predict` then never reads an observation as a batch."""
+        return 0
 
     def _reset_seed(self) -> int | None:
         """The seed of the next world reset: the learner's seed for its first episode, then ``None``."""
@@ -271,6 +316,13 @@ def _jsonable_stats(stats: dict[str, Any]) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------- masks
 _BOOL = np.dtype(bool)
+
+
+def env_observation_ndim(env: Any) -> int | None:
+    """Axes of one observation of ``env`` (``len(observation_space.shape)``); ``None`` without a shaped space."""
+    space = getattr(env, "observation_space", None)
+    shape = getattr(space, "shape", None)
+    return None if shape is None else len(shape)
 
 
 def check_mask(mask: Any, n: int, nonempty: bool = False) -> np.ndarray | None:

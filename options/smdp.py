@@ -86,7 +86,7 @@ def evaluate(learner: Learner, env: OptionsEnv, n_episodes: int, deterministic: 
     n_episodes = check_count(n_episodes, "n_episodes", optional=False)
 
     def choose(obs: Any, mask: np.ndarray) -> int:
-        return int(learner.predict(obs, mask, deterministic=deterministic)[0])
+        return int(learner.predict(obs, deterministic=deterministic, action_masks=mask)[0])
 
     return [run_decisions(env, choose, seed=seed if ep == 0 else None) for ep in range(n_episodes)]
 
@@ -111,6 +111,9 @@ class OptionLearner(Learner):
     def observe(self, t: Transition, next_mask: np.ndarray, done: bool, trace: Sequence[Transition]) -> int | None:
         """Learn from one SMDP transition; return the next option (``None`` when ``done``)."""
 
+    observation_shape: tuple[int, ...] | None = None
+    """Shape of one observation of the env the learner last learned on (``None`` before its first ``learn``)."""
+
     def begin_episode(self) -> None:
         """Called before every episode of :meth:`learn`."""
 
@@ -123,6 +126,7 @@ class OptionLearner(Learner):
         env = check_options_env(env, self.n_options, type(self).__name__)
         self.check_env(env)
         budget = Budget(total_steps, total_episodes)
+        self.observation_shape = env.observation_space.shape
 
         def episode() -> dict[str, Any]:
             self.begin_episode()

@@ -58,7 +58,7 @@ from torch import nn
 
 from options import checkpoint
 from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_natural, check_positive,
-                              episode_stats, load_optimizer_state, optimizer_state)
+                              env_observation_ndim, episode_stats, load_optimizer_state, optimizer_state)
 
 from .policies import mlp
 
@@ -264,16 +264,23 @@ class DDPG(Learner):
             return self.ou_state.copy()
         return c.noise_sigma * self.rng.standard_normal(self.act_dim)
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[np.ndarray, None]:
+    batched_predict = True
+
+    def observation_ndim(self) -> int | None:
+        """Axes of one observation of its env (``None`` without one)."""
+        return env_observation_ndim(self.env)
+
+    def _predict(self, observation: Any, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[np.ndarray, None]:
         """``(action, None)``: ``μ(s)`` mapped to the ``Box`` bounds, or ``clip(μ(s) + N(0, σ²), −1, 1)`` mapped.
 
-        ``obs`` is one observation (action of the action space's shape) or a batch (one
-        action per row).  The noise of ``deterministic=False`` is Gaussian with the
+        ``observation`` is one observation (action of the action space's shape) or a batch
+        (one action per row).  The noise of ``deterministic=False`` is Gaussian with the
         configured ``noise_sigma`` (drawn from ``self.rng``) whatever ``noise`` is.
         """
         if mask is not None:
             raise ValueError(f"DDPG's actions are continuous and cannot be masked: mask must be None, got {mask!r}")
-        u, single = self._mu(obs)
+        u, single = self._mu(observation)
         if not deterministic:
             u = np.clip(u + self.cfg.noise_sigma * self.rng.standard_normal(u.shape), -1.0, 1.0)
         a = self.to_env(u)

@@ -4,7 +4,8 @@ Every learner here is an :class:`options.protocol.Learner` and speaks its verbs:
 
     learner = Reinforce(env, MLPPolicy(4, 2), seed=0)     # env: for the spaces
     learner.learn(env, total_steps=None, total_episodes=None, callback=None, progress_bar=False) -> learner
-    learner.predict(obs, mask=None, deterministic=True) -> (action, None)
+    learner.predict(observation, state=None, episode_start=None, deterministic=False, action_masks=None)
+        -> (action, None)
     learner.save(path);  Reinforce.load(path, env=env) -> learner
 
 The policy is any :class:`skills.policies.TorchPolicy` (softmax over features, MLP,
@@ -62,7 +63,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
+from options.protocol import (Budget, Callback, Learner, env_observation_ndim, episode_stats, load_optimizer_state,
+                              optimizer_state)
 from options.transition import Transition
 from options.values import discounted_returns
 
@@ -123,9 +125,14 @@ class _PolicyGradient(Learner):
             policy.seed_(seed)
 
     # ------------------------------------------------------------------ acting
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[Any, None]:
-        """``(action, None)``: the policy's mode (or a sample) at ``obs``, among the actions ``mask`` allows."""
-        return self.policy.act(obs, deterministic=deterministic, mask=mask), None
+    def _predict(self, observation: Any, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[Any, None]:
+        """``(action, None)``: the policy's mode (or a sample) at ``observation``, among the actions ``mask`` allows."""
+        return self.policy.act(observation, deterministic=deterministic, mask=mask), None
+
+    def observation_ndim(self) -> int | None:
+        """Axes of one observation of its env (``None`` without one)."""
+        return env_observation_ndim(self.env)
 
     def _begin(self, env: Any, total_steps: int | None, total_episodes: int | None, progress_bar: bool):
         budget = Budget(total_steps, total_episodes)

@@ -38,7 +38,7 @@ solution ``F⁺∇J`` and ``ridge = λ > 0`` solves ``(F + λI)x = ∇J`` (:func
 
 Both are :class:`options.protocol.Learner` s: ``learn`` samples episodes with the
 policy's generator and updates every ``episodes_per_update`` of them (a batch cut short
-by the budget or the callback is updated on as it is); ``predict(obs, mask)`` is the
+by the budget or the callback is updated on as it is); ``predict(observation, action_masks=mask)`` is the
 policy's mode or a sample; the statistics are those of :mod:`skills.gradients`
 (``return`` = ``Σ_t γ^t r_t``, plus ``reward_sum`` = ``Σ_t r_t``).  ``save`` writes the
 configuration, the policy's parameters and its sampler state; ``load(path, env=env)``.
@@ -56,7 +56,8 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
-from options.protocol import Budget, Callback, Learner, check_count, check_gamma, check_positive, episode_stats
+from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_positive, env_observation_ndim,
+                              episode_stats)
 from options.values import discounted_returns
 
 from .gradients import POLICIES
@@ -271,9 +272,14 @@ class _NaturalLearner(Learner):
         """The update direction of a batch of episodes (the natural gradient estimate)."""
         raise NotImplementedError
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True) -> tuple[Any, None]:
-        """``(action, None)``: the policy's mode (or a sample) at ``obs``, among the actions ``mask`` allows."""
-        return self.policy.act(obs, deterministic=deterministic, mask=mask), None
+    def _predict(self, observation: Any, state: Any, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[Any, None]:
+        """``(action, None)``: the policy's mode (or a sample) at ``observation``, among the actions ``mask`` allows."""
+        return self.policy.act(observation, deterministic=deterministic, mask=mask), None
+
+    def observation_ndim(self) -> int | None:
+        """Axes of one observation of its env (``None`` without one)."""
+        return env_observation_ndim(self.env)
 
     def _episode(self, budget: Budget) -> tuple[Episode, dict[str, Any]]:
         obs, _ = self.env.reset(seed=self._reset_seed())

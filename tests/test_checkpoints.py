@@ -145,7 +145,7 @@ def test_tabular_learners_act_identically_after_load(tmp_path, cls_name):
     assert type(loaded) is cls
     np.testing.assert_array_equal(loaded.q, learner.q)
     states = list(range(104)) * 3
-    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s))
+    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s, deterministic=True))
     assert _same_actions(learner, loaded, states, lambda l, s: l.act(s, None))   # ε-greedy draws too
 
 
@@ -161,7 +161,7 @@ def test_intra_option_q_acts_identically_after_load(tmp_path):
     learner.q[:] = np.random.default_rng(2).normal(size=learner.q.shape)
     loaded = IntraOptionQLearning.load(learner.save(tmp_path / "iq"), options=options)
     states = list(range(learner.q.shape[0]))
-    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s))
+    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s, deterministic=True))
     with pytest.raises(CheckpointError, match="saved for options"):
         IntraOptionQLearning.load(tmp_path / "iq.npz", options=options[:-1])
 
@@ -337,7 +337,7 @@ def test_linear_q_learning_acts_identically_after_load(tmp_path):
     learner.rng.random(9)
     loaded = LinearQLearning.load(learner.save(tmp_path / "lq"), features=features)
     states = list(range(30)) * 2
-    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s))
+    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s, deterministic=True))
     assert _same_actions(learner, loaded, states, lambda l, s: l.act(s, None))
 
 
@@ -355,7 +355,7 @@ def test_option_policy_gradient_acts_identically_after_load(tmp_path, with_basel
         baseline.weights[:] = rng.normal(size=20)
     loaded = OptionPolicyGradient.load(learner.save(tmp_path / "pg"))
     states = list(range(20)) * 3
-    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s))
+    assert _same_actions(learner, loaded, states, lambda l, s: l.predict(s, deterministic=True))
     if with_baseline:
         assert [loaded.baseline.value(s) for s in range(20)] == [baseline.value(s) for s in range(20)]
 

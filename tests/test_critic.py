@@ -230,7 +230,7 @@ def test_save_load_round_trip(tmp_path):
     assert back.episode_stats == oc.episode_stats
     for s in range(env.n_cells):
         for o in (None, 0, 2):
-            assert back.predict(s, state=o) == oc.predict(s, state=o)
+            assert back.predict(s, state=o, deterministic=True) == oc.predict(s, state=o, deterministic=True)
     with pytest.raises(CheckpointError, match="option_critic_tabular"):
         TorchOptionCritic.load(path, env=ContinuousChain())
     small = Layout.from_string("#####\n#   #\n#####")
@@ -247,10 +247,10 @@ def test_predict_keeps_the_running_option_unless_it_terminates():
     oc.vartheta[:, 0] = -50.0   # option 0 never ends
     oc.vartheta[:, 1] = 50.0    # option 1 always ends
     assert all(oc.predict(s, deterministic=False, state=0)[1] == 0 for s in range(20))
-    assert all(oc.predict(s, state=1)[1] == 2 for s in range(20))
-    assert oc.predict(5, state=0, episode_start=True)[1] == 2
+    assert all(oc.predict(s, state=1, deterministic=True)[1] == 2 for s in range(20))
+    assert oc.predict(5, state=0, episode_start=True, deterministic=True)[1] == 2
     oc.theta[7, 0] = [0.0, 0.0, 0.0, 1.0]
-    assert oc.predict(7, state=0) == (3, 0)
+    assert oc.predict(7, state=0, deterministic=True) == (3, 0)
 
 
 def test_bad_input_raises_specific_errors():
@@ -267,9 +267,9 @@ def test_bad_input_raises_specific_errors():
     with pytest.raises(WorldError, match="3 states"):
         oc.set_env(GridWorld(layout=small, start=None, goal=(1, 3)))
     with pytest.raises(ValueError, match="observation"):
-        oc.predict(104)
+        oc.predict(104, deterministic=True)
     with pytest.raises(ValueError, match="running option"):
-        oc.predict(0, state=4)
+        oc.predict(0, state=4, deterministic=True)
     with pytest.raises(ValueError, match="total_episodes"):
         oc.learn(env, total_episodes=-1)
     with pytest.raises(ValueError, match="total_steps or total_episodes"):
@@ -343,21 +343,21 @@ def test_predict_respects_the_action_mask(learner):
     else:
         oc = TorchOptionCritic(ContinuousChain(), n_options=2, hidden=(8,), seed=0)
         obs, n_actions = [0.3], 2
-    free, _ = oc.predict(obs, state=0)
+    free, _ = oc.predict(obs, state=0, deterministic=True)
     mask = np.ones(n_actions, bool)
     mask[free] = False
-    a, o = oc.predict(obs, mask, state=0)
+    a, o = oc.predict(obs, action_masks=mask, state=0, deterministic=True)
     assert o == 0 and a != free and mask[a]
     if learner == "tabular":
         assert a == 1     # the most probable allowed action
-    drawn = {oc.predict(obs, mask, deterministic=False, state=0)[0] for _ in range(300)}
+    drawn = {oc.predict(obs, action_masks=mask, deterministic=False, state=0)[0] for _ in range(300)}
     assert drawn <= set(np.flatnonzero(mask)) and (learner == "torch" or len(drawn) == 3)
     only = np.eye(n_actions, dtype=bool)[free]
-    assert all(oc.predict(obs, only, deterministic=False)[0] == free for _ in range(50))
+    assert all(oc.predict(obs, action_masks=only, deterministic=False)[0] == free for _ in range(50))
     with pytest.raises(ValueError, match="allows no action"):
-        oc.predict(obs, np.zeros(n_actions, bool))
+        oc.predict(obs, action_masks=np.zeros(n_actions, bool), deterministic=True)
     with pytest.raises(ValueError, match="shape"):
-        oc.predict(obs, np.ones(n_actions + 1, bool))
+        oc.predict(obs, action_masks=np.ones(n_actions + 1, bool), deterministic=True)
 
 
 def test_tabular_save_load_continues_learning_identically(tmp_path):
@@ -423,7 +423,7 @@ def test_torch_option_critic_learns_a_continuous_chain(tmp_path):
     back = TorchOptionCritic.load(path, env=env)
     for x in np.linspace(0, 1, 11):
         for o in (None, 0, 1):
-            assert back.predict([x], state=o) == oc.predict([x], state=o)
+            assert back.predict([x], state=o, deterministic=True) == oc.predict([x], state=o, deterministic=True)
 
 
 def test_torch_save_load_continues_learning_identically(tmp_path):
@@ -457,7 +457,7 @@ def test_torch_option_critic_same_seed_same_numbers_and_errors():
     with pytest.raises(ValueError, match="lr"):
         TorchOptionCritic(ContinuousChain(), lr=0.0)
     with pytest.raises(ValueError, match="non-finite"):
-        TorchOptionCritic(ContinuousChain()).predict([np.nan])
+        TorchOptionCritic(ContinuousChain()).predict([np.nan], deterministic=True)
 
 
 # ---------------------------------------------------------------- move rules of the option-critic literature

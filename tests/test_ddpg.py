@@ -151,11 +151,11 @@ def test_deterministic_predict_is_the_actor_output_scaled_to_the_bounds():
     obs = np.random.default_rng(2).normal(size=(20, 3))
     u = forward(learner.actor, obs, squash=True)
     expected = LOW + (u + 1) / 2 * (HIGH - LOW)
-    batch, state = learner.predict(obs)
+    batch, state = learner.predict(obs, deterministic=True)
     assert state is None and batch.shape == (20, 2) and batch.dtype == np.float32
     np.testing.assert_allclose(batch, expected, rtol=1e-5, atol=1e-5)
     for o, a in zip(obs, batch):
-        single = learner.predict(o)[0]
+        single = learner.predict(o, deterministic=True)[0]
         assert single.shape == (2,) and env.action_space.contains(single)
         np.testing.assert_allclose(single, a, rtol=1e-5, atol=1e-5)         # batched float32 kernels may differ
     assert np.array_equal(learner.to_env(np.array([[-1.0, -1.0], [1.0, 1.0]])), [LOW, HIGH])
@@ -186,15 +186,15 @@ def test_save_load_round_trip_predicts_and_continues_identically(tmp_path, noise
     twin = copy.deepcopy(env)
     loaded = DDPG.load(learner.save(tmp_path / "ddpg"))
     obs = np.random.default_rng(3).normal(size=(10, 3))
-    assert np.array_equal(loaded.predict(obs)[0], learner.predict(obs)[0])
+    assert np.array_equal(loaded.predict(obs, deterministic=True)[0], learner.predict(obs, deterministic=True)[0])
     assert np.array_equal(loaded.predict(obs, deterministic=False)[0], learner.predict(obs, deterministic=False)[0])
     assert len(loaded.buffer) == 40 and np.array_equal(loaded.buffer.obs[:40], learner.buffer.obs[:40])
     learner.learn(env, total_steps=30)
     loaded.learn(twin, total_steps=30)
     assert loaded.episode_stats == learner.episode_stats
-    assert np.array_equal(loaded.predict(obs)[0], learner.predict(obs)[0])
+    assert np.array_equal(loaded.predict(obs, deterministic=True)[0], learner.predict(obs, deterministic=True)[0])
     again = DDPG.load(learner.save(tmp_path / "ddpg2"), env=Drift())          # with the world given
-    assert np.array_equal(again.predict(obs)[0], learner.predict(obs)[0])
+    assert np.array_equal(again.predict(obs, deterministic=True)[0], learner.predict(obs, deterministic=True)[0])
 
 
 def test_a_corrupted_checkpoint_is_a_checkpoint_error(tmp_path):
@@ -215,7 +215,7 @@ def eval_return(learner: DDPG, episodes: int = 5) -> float:
         obs, _ = env.reset(seed=500 + i)
         done = False
         while not done:
-            obs, r, term, trunc, _ = env.step(learner.predict(obs)[0])
+            obs, r, term, trunc, _ = env.step(learner.predict(obs, deterministic=True)[0])
             total, done = total + float(r), term or trunc
     return total / episodes
 
@@ -275,11 +275,11 @@ def test_bad_arguments_raise():
         bad.action_space = gym.spaces.Box(-np.inf, np.inf, (2,), np.float32)
         DDPG(bad)
     with pytest.raises(ValueError, match="cannot be masked"):
-        learner.predict(np.zeros(3), mask=np.ones(2, bool))
+        learner.predict(np.zeros(3), action_masks=np.ones(2, bool), deterministic=True)
     with pytest.raises(ValueError, match=r"obs must have shape \(3,\)"):
-        learner.predict(np.zeros(4))
+        learner.predict(np.zeros(4), deterministic=True)
     with pytest.raises(ValueError, match="obs must be finite"):
-        learner.predict(np.array([0.0, np.nan, 1.0]))
+        learner.predict(np.array([0.0, np.nan, 1.0]), deterministic=True)
     with pytest.raises(ValueError, match=r"unit-box action must lie in \[-1, 1\]"):
         learner.to_env(np.array([1.5, 0.0]))
     with pytest.raises(ValueError, match="this DDPG was built for"):

@@ -139,8 +139,9 @@ def test_same_seed_same_parameters_and_save_load_round_trip(tmp_path):
     init = models.init.T
     for s in range(n):
         if init[s].any():
-            assert loaded.predict(s, init[s]) == learner.predict(s, init[s])
-            assert loaded.predict(s, init[s])[1] is None
+            assert loaded.predict(s, action_masks=init[s], deterministic=True) == \
+                learner.predict(s, action_masks=init[s], deterministic=True)
+            assert loaded.predict(s, action_masks=init[s], deterministic=True)[1] is None
 
     lin = OptionPolicyGradient(len(options), features=row_col_features, n_features=11, seed=1)
     lin.policy.theta[:] = np.random.default_rng(1).normal(size=lin.policy.theta.shape)

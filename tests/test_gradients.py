@@ -66,7 +66,7 @@ def test_reinforce_with_the_shared_monte_carlo_baseline_learns_the_bandit():
     learner = Reinforce(Bandit(), MLPPolicy(1, 3, hidden=(), seed=0), lr=0.1, optimizer="sgd", seed=0,
                         baseline=_IndexedBaseline(baseline))
     learner.learn(Bandit(), total_episodes=300)
-    assert learner.predict(np.ones(1))[0] == 0
+    assert learner.predict(np.ones(1), deterministic=True)[0] == 0
     assert learner.num_episodes == 300 and all(s["success"] and s["steps"] == 1 for s in learner.episode_stats)
     assert baseline.value(0) > 0.5
 
@@ -115,7 +115,8 @@ def test_save_load_gives_identical_actions(cls, tmp_path):
     path = learner.save(tmp_path / "pg")
     other = cls.load(path, env=env)
     obs = np.random.default_rng(0).uniform(-0.2, 0.2, (20, 4))
-    assert [learner.predict(o)[0] for o in obs] == [other.predict(o)[0] for o in obs]
+    assert [learner.predict(o, deterministic=True)[0] for o in obs] == \
+        [other.predict(o, deterministic=True)[0] for o in obs]
     assert [learner.predict(o, deterministic=False)[0] for o in obs] == \
         [other.predict(o, deterministic=False)[0] for o in obs]
     assert np.array_equal(learner.policy.get_params(), other.policy.get_params())
@@ -191,10 +192,10 @@ def test_gaussian_policy_actor_critic_runs_on_a_continuous_task():
     learner = ActorCritic(env, GaussianPolicy(2, 1, hidden=(), seed=0), seed=0).learn(env, total_episodes=2)
     assert [s["steps"] for s in learner.episode_stats] == [50, 50]
     assert all(s["truncated"] and not s["success"] for s in learner.episode_stats)
-    a, state = learner.predict(np.zeros(2))
+    a, state = learner.predict(np.zeros(2), deterministic=True)
     assert a.shape == (1,) and state is None
     with pytest.raises(ValueError, match="continuous actions"):
-        learner.predict(np.zeros(2), mask=np.array([True]))
+        learner.predict(np.zeros(2), action_masks=np.array([True]), deterministic=True)
 
 
 # ---------------------------------------------------------------------- the learner protocol
@@ -278,14 +279,15 @@ def test_predict_respects_a_mask(cls):
     obs = np.random.default_rng(1).uniform(-0.2, 0.2, (30, 4))
     for allowed in (0, 1):
         mask = np.arange(2) == allowed
-        assert {learner.predict(o, mask=mask)[0] for o in obs} == {allowed}
-        assert {learner.predict(o, mask=mask, deterministic=False)[0] for o in obs} == {allowed}
+        assert {learner.predict(o, action_masks=mask, deterministic=True)[0] for o in obs} == {allowed}
+        assert {learner.predict(o, action_masks=mask, deterministic=False)[0] for o in obs} == {allowed}
     both = np.ones(2, dtype=bool)
-    assert [learner.predict(o, mask=both)[0] for o in obs] == [learner.predict(o)[0] for o in obs]
+    assert [learner.predict(o, action_masks=both, deterministic=True)[0] for o in obs] == \
+        [learner.predict(o, deterministic=True)[0] for o in obs]
     with pytest.raises(ValueError, match="allows no action"):
-        learner.predict(obs[0], mask=np.zeros(2, dtype=bool))
+        learner.predict(obs[0], action_masks=np.zeros(2, dtype=bool), deterministic=True)
     with pytest.raises(ValueError, match="shape"):
-        learner.predict(obs[0], mask=np.ones(3, dtype=bool))
+        learner.predict(obs[0], action_masks=np.ones(3, dtype=bool), deterministic=True)
 
 
 def test_a_masked_sample_is_the_policy_renormalised_over_the_allowed_actions():
@@ -293,11 +295,11 @@ def test_a_masked_sample_is_the_policy_renormalised_over_the_allowed_actions():
     learner = Reinforce(Bandit(), policy, seed=0)
     probs = torch.softmax(policy.logits(torch.ones(1, 1, dtype=torch.float64))[0], -1).detach().numpy()
     mask = np.array([True, False, True])
-    draws = np.array([learner.predict(np.ones(1), mask=mask, deterministic=False)[0] for _ in range(4000)])
+    draws = np.array([learner.predict(np.ones(1), action_masks=mask, deterministic=False)[0] for _ in range(4000)])
     p0 = probs[0] / (probs[0] + probs[2])
     assert set(draws) <= {0, 2}
     assert abs(np.mean(draws == 0) - p0) < 4 * np.sqrt(p0 * (1 - p0) / len(draws))
-    assert learner.predict(np.ones(1), mask=mask)[0] == (0 if probs[0] >= probs[2] else 2)
+    assert learner.predict(np.ones(1), action_masks=mask, deterministic=True)[0] == (0 if probs[0] >= probs[2] else 2)
 
 
 @pytest.mark.parametrize("budget", [{}, {"total_steps": 0}, {"total_episodes": -1}, {"total_steps": 1.5},

@@ -37,7 +37,7 @@ def test_wrong_shape_mask_is_refused_not_broadcast():
     with pytest.raises(ValueError, match=r"mask has shape \(1,\), expected \(12,\)"):
         learner.act(0, np.array([True]))
     with pytest.raises(ValueError, match=r"mask has shape \(1,\), expected \(12,\)"):
-        learner.predict(0, np.array([True]))
+        learner.predict(0, action_masks=np.array([True]), deterministic=True)
     with pytest.raises(ValueError, match=r"mask has shape \(2, 12\), expected \(12,\)"):
         learner.value(0, np.ones((2, 12), bool))
 
@@ -72,7 +72,7 @@ def test_policy_gradient_and_intra_option_check_masks():
     with pytest.raises(ValueError, match=r"mask has shape \(1,\), expected \(4,\)"):
         intra.act(0, np.array([True]))
     with pytest.raises(ValueError, match=r"mask has shape \(1,\), expected \(4,\)"):
-        intra.predict(0, np.array([True]))
+        intra.predict(0, action_masks=np.array([True]), deterministic=True)
     with pytest.raises(ValueError, match="boolean"):
         intra.act(0, np.ones(4))
     assert intra.act(0, np.array([False, False, True, False])) == 2
@@ -93,7 +93,8 @@ def test_act_and_predict_respect_the_mask_or_raise(n_mask, obs, kind, determinis
     else:
         learner = (QLearning if kind == "q" else SARSA)(3, n, epsilon=0.5, seed=0)
     valid = mask.dtype == bool and mask.shape == (n,) and mask.any()
-    for call in (lambda: learner.act(obs, mask), lambda: learner.predict(obs, mask, deterministic)[0]):
+    for call in (lambda: learner.act(obs, mask),
+                 lambda: learner.predict(obs, action_masks=mask, deterministic=deterministic)[0]):
         if valid:
             a = call()
             assert 0 <= a < n and mask[a]

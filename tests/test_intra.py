@@ -224,7 +224,7 @@ def test_same_seed_same_table_and_save_load_round_trip(tmp_path):
     assert loaded.config == runs[0].config
     for s in range(FOUR_ROOMS.n_cells):
         if options[0].init[s] or options[1].init[s] or any(o.init[s] for o in options):
-            assert loaded.predict(s) == runs[0].predict(s)
+            assert loaded.predict(s, deterministic=True) == runs[0].predict(s, deterministic=True)
     assert [loaded.act(s) for s in range(20)] == [runs[0].act(s) for s in range(20)]  # generator state kept
     with pytest.raises(CheckpointError, match="saved for options"):
         IntraOptionQLearning.load(path, options=options[::-1])

@@ -132,7 +132,8 @@ def test_save_load_acts_identically(tmp_path):
     learner.q = np.random.default_rng(0).normal(size=(10, 3))
     path = learner.save(tmp_path / "q")
     loaded = QLearning.load(path)
-    assert [loaded.predict(s) for s in range(10)] == [learner.predict(s) for s in range(10)]
+    assert [loaded.predict(s, deterministic=True) for s in range(10)] == \
+        [learner.predict(s, deterministic=True) for s in range(10)]
     np.testing.assert_array_equal(loaded.q, learner.q)
     assert [loaded.act(s) for s in range(10)] == [learner.act(s) for s in range(10)]  # generator state saved too
     with pytest.raises(CheckpointError, match="not a SARSA"):

@@ -153,7 +153,7 @@ def test_predict_returns_action_and_state_in_the_action_space_respecting_a_mask(
                 action, state = learner.predict(obs, deterministic=deterministic)
                 assert state is None and env.action_space.contains(action)
             with pytest.raises(ValueError, match="mask"):
-                learner.predict(obs, np.ones(1, bool))
+                learner.predict(obs, action_masks=np.ones(1, bool), deterministic=True)
         return
     for obs in observations(env, 3):
         for deterministic in (True, False):
@@ -163,9 +163,65 @@ def test_predict_returns_action_and_state_in_the_action_space_respecting_a_mask(
             for only in (1, c.mask_size - 1):
                 mask = np.zeros(c.mask_size, bool)
                 mask[only] = True
-                assert int(learner.predict(obs, mask, deterministic=deterministic)[0]) == only
+                assert int(learner.predict(obs, action_masks=mask, deterministic=deterministic)[0]) == only
         with pytest.raises(ValueError):
-            learner.predict(obs, np.zeros(c.mask_size, bool))
+            learner.predict(obs, action_masks=np.zeros(c.mask_size, bool), deterministic=True)
+
+
+def own_rollout(learner, env, seed: int) -> tuple[float, int]:
+    """Undiscounted return and length of one greedy episode, driven by ``learner.predict`` one observation at a time."""
+    obs, _ = env.reset(seed=seed)
+    masked = hasattr(env, "action_masks")
+    total, length, state, done = 0.0, 0, None, False
+    while not done:
+        mask = env.action_masks() if masked else None
+        action, state = learner.predict(obs, state=state, episode_start=length == 0, deterministic=True,
+                                        action_masks=mask)
+        obs, r, terminated, truncated, _ = env.step(action)
+        total, length, done = total + float(r), length + 1, terminated or truncated
+    return total, length
+
+
+def test_stable_baselines3_evaluate_policy_drives_every_learner(case):
+    """SB3's own ``evaluate_policy`` (sb3-contrib's maskable one where the env has action masks) runs the learner
+    on a one-env ``DummyVecEnv``, so ``predict`` sees batches of one; its greedy episodes equal the learner's
+    own greedy episodes from the same reset seeds."""
+    from stable_baselines3.common.monitor import Monitor
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    name, c = case
+    env = c.env()
+    learner = c.make(env).learn(env, total_episodes=2)
+    masked = hasattr(env, "action_masks")
+    if masked:
+        from sb3_contrib.common.maskable.evaluation import evaluate_policy
+    else:
+        from stable_baselines3.common.evaluation import evaluate_policy
+    seeds = (11, 12)
+    expected = [own_rollout(learner, c.env(), seed) for seed in seeds]
+    got = []
+    for seed in seeds:
+        vec = DummyVecEnv([lambda: Monitor(c.env())])
+        vec.seed(seed)
+        rewards, lengths = evaluate_policy(learner, vec, n_eval_episodes=1, deterministic=True,
+                                           return_episode_rewards=True)
+        got.append((float(rewards[0]), int(lengths[0])))
+    assert [length for _, length in got] == [length for _, length in expected]
+    assert [r for r, _ in got] == pytest.approx([r for r, _ in expected])
+
+
+def test_a_batch_of_observations_predicts_row_by_row(case):
+    name, c = case
+    env = c.env()
+    learner = c.make(env).learn(env, total_episodes=2)
+    probe = observations(c.env(), 4)
+    rows = [learner.predict(o, deterministic=True) for o in probe]
+    actions, states = learner.predict(np.stack([np.asarray(o) for o in probe]), deterministic=True)
+    assert len(actions) == len(probe)
+    assert np.allclose(np.asarray(actions, float), np.asarray([a for a, _ in rows], float))
+    assert (states is None) == all(s is None for _, s in rows)
+    if states is not None:
+        assert list(states) == [s for _, s in rows]
 
 
 def test_save_load_gives_identical_predictions_and_identical_continued_learning(case, tmp_path):

@@ -45,7 +45,7 @@ from torch import nn
 from .. import checkpoint
 from ..protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
 from ..transition import Transition
-from ..protocol import check_mask
+from ..protocol import check_mask, env_observation_ndim
 from .checks import check_option, check_shared
 from .theory import boltzmann
 
@@ -156,9 +156,13 @@ class TorchOptionCritic(Learner):
     def _sample(self, p: np.ndarray) -> int:
         return int(min(np.searchsorted(np.cumsum(p), self.rng.random(), side="right"), len(p) - 1))
 
-    def predict(self, obs: Any, mask: np.ndarray | None = None, deterministic: bool = True, *,
-                state: int | None = None, episode_start: bool | None = None) -> tuple[int, int]:
-        """``(action, option)`` as :meth:`options.critic.tabular.TabularOptionCritic.predict`.
+    def observation_ndim(self) -> int:
+        """Axes of one observation of its env."""
+        return env_observation_ndim(self.env)
+
+    def _predict(self, observation: Any, state: int | None, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[int, int]:
+        """``(action, option)`` as the tabular option-critic's ``predict``.
 
         Deterministic: greedy option, terminate iff ``β ≥ 1/2``, most probable (allowed) action.
         """
@@ -166,8 +170,8 @@ class TorchOptionCritic(Learner):
         check_option(state, m)
         mask = check_mask(mask, self.n_actions, nonempty=True)
         with torch.no_grad():
-            q, beta, logits = self.net(self._tensor(obs))
-        if state is None or episode_start or (
+            q, beta, logits = self.net(self._tensor(observation))
+        if state is None or (
                 float(beta[state]) >= 0.5 if deterministic else self.rng.random() < float(beta[state])):
             state = self._choose(q, greedy=deterministic)
         p = boltzmann(logits[state].numpy(), self.config.temperature, mask)

@@ -251,23 +251,23 @@ class TabularOptionCritic(Learner):
         """``β(s, ω)`` as ``[n, m]``."""
         return sigmoid(self.vartheta)
 
-    def predict(self, obs: int, mask: np.ndarray | None = None, deterministic: bool = True, *,
-                state: int | None = None, episode_start: bool | None = None) -> tuple[int, int]:
-        """``(action, option)``: the running option (``state``) is kept unless it terminates in ``obs``.
+    def _predict(self, observation: int, state: int | None, deterministic: bool,
+                 mask: np.ndarray | None) -> tuple[int, int]:
+        """``(action, option)``: the running option (``state``) is kept unless it terminates in ``observation``.
 
-        ``state=None`` or ``episode_start=True`` picks a fresh option.  Deterministic:
+        ``state=None`` (``predict``'s ``episode_start=True``) picks a fresh option.  Deterministic:
         greedy option (lowest index among ties), terminate iff ``β ≥ 1/2``, most probable
         action; stochastic: ``β``, ε-greedy (random ties) and ``π`` drawn from ``self.rng``.
         ``mask`` (``bool[A]``) restricts ``π(·|s, ω)`` to the allowed actions, renormalised.
         """
-        s = int(obs)
-        if s != obs or not 0 <= s < self.q_u.shape[0]:
-            raise ValueError(f"observation {obs!r} is not a state index in [0, {self.q_u.shape[0]})")
+        s = int(observation)
+        if s != observation or not 0 <= s < self.q_u.shape[0]:
+            raise ValueError(f"observation {observation!r} is not a state index in [0, {self.q_u.shape[0]})")
         m = self.config.n_options
         check_option(state, m)
         mask = check_mask(mask, self.q_u.shape[2], nonempty=True)
         beta = float(sigmoid(self.vartheta[s, state])) if state is not None else 1.0
-        if state is None or episode_start or (beta >= 0.5 if deterministic else self.rng.random() < beta):
+        if state is None or (beta >= 0.5 if deterministic else self.rng.random() < beta):
             q = self.q_omega[s]
             if deterministic:
                 state = int(np.argmax(q))

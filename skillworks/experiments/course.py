@@ -270,7 +270,7 @@ def qlearning_swingup(episodes: int = 3000, seed: int = 0, hold: int = 20, progr
     obs, _ = env.reset()
     errors, done = [], False
     while not done:
-        obs, _, term, trunc, _ = env.step(q.predict(discretise(obs))[0])
+        obs, _, term, trunc, _ = env.step(q.predict(discretise(obs), deterministic=True)[0])
         errors.append(abs(obs[0] - np.pi))
         done = term or trunc
     first_up = next((i for i, e in enumerate(errors) if e < 0.3), None)

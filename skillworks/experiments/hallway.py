@@ -190,7 +190,8 @@ def episodes_to_near_optimal(seed: int, config: HallwayConfig | None = None, goa
 
     def keep_going(stats: dict) -> bool:
         """``False`` (stop) once the greedy policy is within ``tolerance`` of the optimum."""
-        choice = np.array([learner.predict(s, init[s])[0] if init[s].any() else -1 for s in range(world.n_cells)])
+        choice = np.array([learner.predict(s, deterministic=True, action_masks=init[s])[0] if init[s].any() else -1
+                           for s in range(world.n_cells)])
         if expected_steps(mdp, options, choice, world.start) <= tolerance * optimal:
             reached.append(learner.num_episodes)
             return False

@@ -211,7 +211,7 @@ def record_solved_episode(config: ContinuousConfig, options: list[Option], learn
         obs, info = env.reset(seed=seed + attempt, options={"start": START})
         done = False
         while not done:
-            a, _ = learner.predict(obs, info["action_mask"])
+            a, _ = learner.predict(obs, deterministic=True, action_masks=info["action_mask"])
             world.set_overlay(text=options[a].name)
             obs, r, term, trunc, info = env.step(a)
             done = term or trunc
