@@ -4,8 +4,8 @@ Set-up (:mod:`skillworks.experiments.pendulum_natural`): ``worlds/Pendulum-v0`` 
 hanging at rest), the softmax policy over the periodic features (54 parameters, uniform at
 the start); a run reaches the level at the first episode whose last 20 undiscounted
 returns average ≥ −740, the return REINFORCE with its TD(0) baseline reaches at the end of
-the course's 1000-episode budget (median over seeds 1–5 of its last-100-episode mean: −735).  Every learning episode counts; a run stops at the
-level or at 1000 episodes (then ∞).  Medians over seeds 1–5.
+the course's 1000-episode budget (median over seeds 1–5 of its last-100-episode mean: −735).
+Every learning episode counts; a run stops at the level or at 1000 episodes (then ∞).  Medians over seeds 1–5.
 
 Ours: :class:`skills.natural.EpisodicNAC` (Peters & Schaal 2008), 10 episodes per
 regression, ``γ = 1``, ridge 1e-3, step 0.1.  Peer: :class:`skills.gradients.Reinforce` with

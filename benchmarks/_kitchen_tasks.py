@@ -185,7 +185,8 @@ def report(hier: dict, flat: dict[str, dict], keys: dict, draw: bool = True) -> 
     lines = [emit("kitchen3_success", ours["median"],
                   f"fraction of {eval_episodes} greedy episodes clearing the kitchen, median of {seeds} seeds, {what}",
                   f"flat {peer.upper()} (stable-baselines3, dense reward)" if peer else None, p_med,
-                  ours["median"] / p_med if p_med else None, **keys, **seed_summary(ours["per_seed"], theirs[peer]["per_seed"] if peer else None))]
+                  ours["median"] / p_med if p_med else None, **keys,
+                  **seed_summary(ours["per_seed"], theirs[peer]["per_seed"] if peer else None))]
     for algo, f in flat.items():
         value = theirs[algo]["median"]
         lines.append(emit(FIGURES[algo], value,

@@ -1,4 +1,4 @@
-"""DMP benchmark (2-D, 500 steps, 50 basis functions per dimension): fit, one rollout, 100 rollouts, RMS — side by side with the DMP libraries.
+"""DMP benchmark (2-D, 500 steps, 50 basis functions a dimension): fit, rollouts, RMS, beside the DMP libraries.
 
 Task: a 2-D demonstration of 500 samples over 1 s, ``x = t``, ``y = 0.5·sin 2πt``, 50 basis
 functions per dimension.  Measured in one run (CPU time, median of ``--repeats``):

@@ -100,7 +100,7 @@ def main() -> None:
         rows = dict(optimisers(x0, scale))
         if with_bo:
             lo, hi = x0 - 3 * scale, x0 + 3 * scale
-            rows["BayesOpt (botorch, 100 episodes)"] = lambda s: BayesOpt((lo, hi), x0=x0, seed=s)
+            rows["BayesOpt (botorch, 100 episodes)"] = lambda s, lo=lo, hi=hi, x0=x0: BayesOpt((lo, hi), x0=x0, seed=s)
         for name, make in rows.items():
             t = time.perf_counter()
             budget = 100 if name.startswith("BayesOpt") else BUDGET

@@ -7,8 +7,8 @@ shipped kitchen skills as options (:func:`options.kitchen_tasks.order_high_level
   at every decision, on ``eval_episodes`` seeded episodes;
 * **learned**: SMDP Q-learning (Bradtke & Duff 1995, "Reinforcement learning methods for
   continuous-time Markov decision problems"; :class:`options.learners.QLearning`, ε-greedy) on the
-  placed-dishes abstraction (:class:`options.kitchen_tasks.PlacedStatus`) for ``episodes`` high-level episodes, evaluated greedily
-  (random ties) every ``eval_every`` episodes on ``checkpoint_episodes`` episodes and at
+  placed-dishes abstraction (:class:`options.kitchen_tasks.PlacedStatus`) for ``episodes`` high-level episodes,
+  evaluated greedily (random ties) every ``eval_every`` episodes on ``checkpoint_episodes`` episodes and at
   the end on the same ``eval_episodes`` seeded episodes as the random choice.
 
 Success = the world's ``info["is_success"]`` (``episode_stats["success"]``): every dish put

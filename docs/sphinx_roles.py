@@ -41,7 +41,7 @@ class SphinxRoles(griffe.Extension):
         while stack:
             obj = stack.pop()
             if obj.docstring is not None:
-                obj.docstring.value = ROLE.sub(lambda m: self.markup(obj, m), obj.docstring.value)
+                obj.docstring.value = ROLE.sub(lambda m, obj=obj: self.markup(obj, m), obj.docstring.value)
             stack.extend(m for m in obj.members.values() if not m.is_alias)
 
     @staticmethod

@@ -158,7 +158,7 @@ def _check_run(i: int, run: TabularRun) -> None:
         raise TypeError(f"runs[{i}].world is a {type(w).__name__}, not a worlds.grid.GridWorld")
     if w.start is None:
         raise ValueError(f"runs[{i}].world has start=None: batched runs need a fixed start cell")
-    seed = check_natural(run.seed, f"runs[{i}].seed")
+    check_natural(run.seed, f"runs[{i}].seed")
     if len(run.options) == 0:
         raise ValueError(f"runs[{i}].options is empty")
     n = w.n_cells

@@ -23,7 +23,9 @@ import math
 import os
 import zipfile
 import zlib
+from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -206,9 +208,9 @@ def _read_members(path: Path, max_bytes: int, max_total_bytes: int, max_ratio: f
     return arrays
 
 
-_LIMITS: contextvars.ContextVar[dict[str, float]] = contextvars.ContextVar(
-    "checkpoint_limits", default={"max_bytes": MAX_BYTES, "max_total_bytes": MAX_TOTAL_BYTES,
-                                  "max_ratio": MAX_RATIO, "max_members": MAX_MEMBERS})
+_LIMITS: contextvars.ContextVar[Mapping[str, float]] = contextvars.ContextVar(
+    "checkpoint_limits", default=MappingProxyType({"max_bytes": MAX_BYTES, "max_total_bytes": MAX_TOTAL_BYTES,
+                                                   "max_ratio": MAX_RATIO, "max_members": MAX_MEMBERS}))
 
 
 @contextlib.contextmanager

@@ -28,7 +28,8 @@ trace grows; ``max_option_steps=None`` removes the cap where a long option is me
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 

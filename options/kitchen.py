@@ -18,7 +18,8 @@ adds it in ``grip`` mode).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, Callable, Protocol
+from typing import Any, Protocol
+from collections.abc import Callable
 
 import gymnasium as gym
 import numpy as np

@@ -152,7 +152,7 @@ class Estimator(ABC):
     def update(self, t: Transition) -> None:
         """Learn from one transition (the last of its episode if ``t.done``)."""
 
-    def reset_episode(self) -> None:
+    def reset_episode(self) -> None:  # noqa: B027 (an optional hook: estimators without pending state keep it)
         """Forget the current episode's pending state (buffers, traces) without learning from it."""
 
     def value(self, obs: Any) -> float:
@@ -171,7 +171,7 @@ class Estimator(ABC):
     def _state_arrays(self) -> dict[str, np.ndarray]:
         return {"weights": self.representation.weights}
 
-    def _load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+    def _load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:  # noqa: B027 (optional hook)
         """Restore learning state beyond the weights (default: none)."""
 
     def save(self, path: str | os.PathLike) -> Path:

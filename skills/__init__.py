@@ -1,9 +1,15 @@
 """Skills: the skill protocol, DMPs, policies, black-box optimisers and policy gradients."""
 
-from .dmp import DMP, DMPError, ObstacleAvoidance, PointMass  # noqa: E402
-from .policies import (GaussianPolicy, LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy,  # noqa: E402
+from .dmp import DMP, DMPError, ObstacleAvoidance, PointMass
+from .policies import (GaussianPolicy, LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy,
                        StableLinearPolicy, TorchPolicy, particle_structured, particle_unstructured)
-from .optimizers import (CEM, CMAES, FiniteDifference, LectureES, OnePlusOneES,  # noqa: E402
+from .optimizers import (CEM, CMAES, FiniteDifference, LectureES, OnePlusOneES,
                          maximize, minimize)
-from .bayesopt import BayesOpt, BayesOptConfig  # noqa: E402
-from .gradients import PPO, ActorCritic, Reinforce, TorchCritic  # noqa: E402
+from .bayesopt import BayesOpt, BayesOptConfig
+from .gradients import PPO, ActorCritic, Reinforce, TorchCritic
+
+__all__ = ["DMP", "DMPError", "ObstacleAvoidance", "PointMass",
+           "GaussianPolicy", "LinearPolicy", "MLPPolicy", "PeriodicFeatures", "SoftmaxPolicy", "StableLinearPolicy",
+           "TorchPolicy", "particle_structured", "particle_unstructured",
+           "CEM", "CMAES", "FiniteDifference", "LectureES", "OnePlusOneES", "maximize", "minimize",
+           "BayesOpt", "BayesOptConfig", "PPO", "ActorCritic", "Reinforce", "TorchCritic"]

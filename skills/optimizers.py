@@ -35,7 +35,7 @@ Bayesian optimisation with the same interface is :class:`skills.bayesopt.BayesOp
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 

@@ -26,7 +26,8 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict, dataclass
-from typing import Any, Callable, Literal, Sequence
+from typing import Any, Literal
+from collections.abc import Callable, Sequence
 
 import gymnasium as gym
 import numpy as np
@@ -90,7 +91,7 @@ class BudgetReport:
 
     @classmethod
     def matched(cls, skill_steps: int, high_level_steps: int, factor: int = 10,
-                counts: str = "pipeline") -> "BudgetReport":
+                counts: str = "pipeline") -> BudgetReport:
         """The report of a hierarchy that spent ``skill_steps + high_level_steps`` primitive steps."""
         skill = check_natural(skill_steps, "skill_steps")
         high = check_natural(high_level_steps, "high_level_steps")

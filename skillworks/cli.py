@@ -24,7 +24,7 @@ import difflib
 import importlib
 import os
 import sys
-from typing import Callable
+from collections.abc import Callable
 
 from .commands import version_line
 

@@ -28,7 +28,8 @@ import re
 import sys
 import threading
 from pathlib import Path
-from typing import Annotated, Any, Callable, Generic, TypeVar
+from typing import Annotated, Any, Generic, TypeVar
+from collections.abc import Callable
 
 import numpy as np
 import tyro
@@ -36,8 +37,8 @@ from tyro.constructors import ConstructorRegistry, StructConstructorSpec, Struct
 
 from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
 
-__all__ = ["UsageError", "Command", "check_ranges", "check_seed", "version_line", "tyro_message", "parse", "command_main", "experiment_main",
-           "doc_summary", "plain_text", "negated_help", "HELP_REGISTRY"]
+__all__ = ["UsageError", "Command", "check_ranges", "check_seed", "version_line", "tyro_message", "parse", "command_main",
+           "experiment_main", "doc_summary", "plain_text", "negated_help", "HELP_REGISTRY"]
 
 T = TypeVar("T")
 

@@ -32,7 +32,8 @@ import subprocess
 import sys
 import threading
 from concurrent.futures import ProcessPoolExecutor
-from typing import Any, Callable, Iterator, Sequence
+from typing import Any
+from collections.abc import Callable, Iterator, Sequence
 
 __all__ = ["PR_SET_PDEATHSIG", "Terminated", "die_with_parent", "worker_initializer", "process_pool", "pool_map",
            "shutdown_pool", "terminate_on_sigterm", "popen"]
@@ -51,7 +52,7 @@ class Terminated(SystemExit):
         self.signum = int(signum)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _prctl() -> Callable[..., int] | None:
     """libc's ``prctl`` through ``ctypes`` (resolved once, before any fork), or ``None`` off Linux."""
     if not sys.platform.startswith("linux"):

@@ -36,7 +36,8 @@ import json
 import os
 import time
 from pathlib import Path
-from typing import Any, Iterable
+from typing import Any
+from collections.abc import Iterable
 
 __all__ = ["RunFolderError", "RunFolderLocked", "CsvLog", "RunFolder", "TEXT_COLUMNS", "GROUP_COLUMNS", "STEP_COLUMNS",
            "TENSORBOARD_MISSING", "tensorboard_scalars", "to_config_dict", "default_run_dir"]
@@ -461,7 +462,7 @@ class RunFolder:
         except Exception:
             pass
 
-    def __enter__(self) -> "RunFolder":
+    def __enter__(self) -> RunFolder:
         return self
 
     def __exit__(self, *exc: Any) -> None:

@@ -18,6 +18,9 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, settings
 
+from options.models import TabularMDP
+from worlds.layout import MOVES, Layout
+
 # Property tests: "ci" (the default) keeps the suite within CI's time; run the long search with
 # ``python -m pytest --hypothesis-profile=thorough``.  Both are derandomised: same examples every run.
 settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True,
@@ -25,9 +28,6 @@ settings.register_profile("ci", max_examples=40, deadline=None, derandomize=True
 settings.register_profile("thorough", max_examples=2000, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
-
-from worlds.layout import MOVES, Layout
-from options.models import TabularMDP
 
 
 BANDIT_REWARDS = np.array([1.0, 0.2, -0.5])

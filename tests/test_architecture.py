@@ -181,8 +181,8 @@ def test_installed_wheel_finds_its_skills_and_has_no_benchmarks(wheel, tmp_path)
                     str(wheel)], check=True)
     env = {**os.environ, "PYTHONPATH": str(site)}
     code = ("import skills.hallway, skills.kitchen, skillworks; "
-            "assert skillworks.__file__.startswith(%r); "
-            "print(len(skills.hallway.load_hallway_skills('dmp')[0]))" % str(site))
+            f"assert skillworks.__file__.startswith({str(site)!r}); "
+            "print(len(skills.hallway.load_hallway_skills('dmp')[0]))")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "8", out.stderr
     out = subprocess.run([sys.executable, "-m", "skillworks.cli", "bench"], cwd=tmp_path, env=env,

@@ -11,7 +11,6 @@ from gymnasium.utils.env_checker import check_env
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import worlds
 from worlds import physics
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Layout, LayoutError

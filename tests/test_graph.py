@@ -198,7 +198,8 @@ def test_discovery_works_on_an_open_room_and_asks_for_more_than_exist():
 def test_discovery_is_independent_of_pythonhashseed():
     code = ("import numpy as np, sys; sys.path.insert(0, 'tests'); from test_graph import random_rooms, mdp_of;"
             "from test_graph import free_dynamics; from options.graph import discover_options; L, d = random_rooms(5);"
-            "s, o = discover_options(free_dynamics(L, 1/3), L, k=d); print(s, [x.name for x in o], sum(int(x.actions.sum()) for x in o))")
+            "s, o = discover_options(free_dynamics(L, 1/3), L, k=d); "
+            "print(s, [x.name for x in o], sum(int(x.actions.sum()) for x in o))")
     outs = set()
     for hashseed in ("0", "12345"):
         env = dict(os.environ, PYTHONHASHSEED=hashseed, OPENBLAS_NUM_THREADS="1")

@@ -38,7 +38,7 @@ def test_shipped_skills_reach_their_hallway_from_held_out_starts_in_the_env(ship
     env = FourRoomsEnv(goal=(1, 1), max_episode_steps=500)
     rng = np.random.default_rng(7)
     hits = tries = 0
-    for i, (room, target, init, term) in enumerate(hallway_regions(L)):
+    for i, (room, target, _, _) in enumerate(hallway_regions(L)):
         doors = [h for h in L.hallways if room in L.hallway_rooms[h]]
         P, V = sample_starts(L, room, doors, target, 5, rng)
         for p, v in zip(P, V):
@@ -143,7 +143,7 @@ def test_one_dmp_parameterised_by_each_option_reaches_each_target():
 
     dmp = DMP(2, n_basis=8, duration=3.0, dt=0.1, kp=3.0, kd=1.0, feedforward=0.0)
     env = FourRoomsEnv()
-    for room, target, init, term in hallway_regions(L)[:2]:
+    for _, target, init, term in hallway_regions(L)[:2]:
         skill = WithSettings(dmp, goal=cell_center(L, target))
         option = Option.from_skill(VelocityCommand(skill, feedback=1.0), init, term, 60)
         obs, _ = env.reset(seed=0, options={"start": (3, 3)})

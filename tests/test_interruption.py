@@ -17,7 +17,7 @@ from conftest import grid_arrays
 GAMMA = 0.9
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def setup(goal, slip, with_primitives=False):
     """Exact MDP, options, V_O* and Q_O* (cached: tests only read them)."""
     P, arrival, terminal = grid_arrays(FOUR_ROOMS, goal, slip)

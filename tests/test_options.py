@@ -7,7 +7,7 @@ from options.execution import RunawayOptionError, run_option
 from options.hallway import hallway_options
 from options.option import InitiationError, Option, TabularOption, initiation_mask
 from worlds.layout import Layout
-from worlds.layouts import FOUR_ROOMS, G1, START
+from worlds.layouts import FOUR_ROOMS, START
 
 GAMMA = 0.9
 CORRIDOR = Layout.from_string("""

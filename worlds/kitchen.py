@@ -86,7 +86,8 @@ above side 0.6, so that the block lies inside its own cell) and a uniformly rand
 angle (a block of side ≤ 0.7 fits its cell at any angle): agent, blocks and walls
 never overlap at reset.  ``start``/``block_cells`` (or
 ``reset(options={"start": ..., "blocks": [...]})``) fix them; a start cell that is
-one of the block cells is refused with a ``ValueError`` (never resampled).  Reset rebuilds the space, so a seed gives identical trajectories.
+one of the block cells is refused with a ``ValueError`` (never resampled).  Reset rebuilds the
+space, so a seed gives identical trajectories.
 
 Episode end
 -----------

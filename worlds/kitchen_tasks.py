@@ -10,7 +10,8 @@ agent can move it:
 * **Targets per episode.**  At every reset each dish draws its target region
   (sink, shelf or bin): the first ``n_dishes`` entries of a random shuffle of two
   slots per region, so a region receives at most two dishes (the skills carry a
-  dish to its region's centre, and a third one pushes the others out).  The observation carries each dish's target centre, as in the kitchen.
+  dish to its region's centre, and a third one pushes the others out).  The observation carries
+  each dish's target centre, as in the kitchen.
 * **Stacking** (every difficulty).  Dishes have sizes, ``rank[i] = 0`` the largest;
   a dish put on a region must rest on the larger dishes of that region: a dish
   placed while a larger dish with the same target is not yet placed topples the

@@ -20,8 +20,8 @@ Hallways: if the map marks any cell with ``+`` exactly those cells are the
 hallways; otherwise a hallway is a free cell that is a one-cell gap in a wall —
 walls on both sides along one axis, free cells on both sides along the other,
 and on each side an opening at least two cells wide (a free diagonal
-neighbour), so that the cells of a one-wide corridor are not hallways.  Rooms are the connected components of the free cells once hallways are
-removed, ordered by their first cell in row-major order.
+neighbour), so that the cells of a one-wide corridor are not hallways.  Rooms are the
+connected components of the free cells once hallways are removed, ordered by their first cell in row-major order.
 
 Every error raised while parsing is a :class:`LayoutError` naming the line
 and column (both 1-based) where the problem is.

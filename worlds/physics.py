@@ -539,7 +539,7 @@ class DiskWorld(FrameRendering, gym.Env):
 
     # ------------------------------------------------------------ cells <-> positions
     def _layout_cell(self, name: str, spec: Any) -> Cell:
-        """``layout.cell(spec)``, with any malformed ``spec`` (wrong type too) reported as a ``LayoutError`` naming ``name``."""
+        """``layout.cell(spec)``, any malformed ``spec`` (wrong type too) reported as a ``LayoutError`` naming ``name``."""
         try:
             return self.layout.cell(spec)
         except LayoutError:

@@ -20,7 +20,8 @@ with ``V_Ω = max`` as in the tabular case: ``ξ`` (``termination_reg``) is Baco
 cost of Harb, Bacon, Klissarov & Precup 2018 ("When waiting is not an option: learning
 options with a deliberation cost"; A2OC's ``A(s′, ω) + η``), a cost charged on each
 termination and so also in the critic's target, ``λ_H`` (``entropy_reg``) the entropy
-weight.  After the update the running option ends with probability ``β(s′, ω)`` and a new one is drawn ε-greedily on ``Q_Ω(s′, ·)``.
+weight.  After the update the running option ends with probability ``β(s′, ω)`` and a new one
+is drawn ε-greedily on ``Q_Ω(s′, ·)``.
 
 Episodes: each starts with ``env.reset(seed=self._reset_seed())`` — the
 learner's seed for its first episode ever, ``None`` afterwards, so the env

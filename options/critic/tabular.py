@@ -317,7 +317,8 @@ class TabularOptionCritic(Learner):
                     if len(buf) - i < need:
                         buf, i = self.rng.random(max(_BLOCK, need)).tolist(), 0
                     # start state and first option
-                    u = buf[i]; i += 1
+                    u = buf[i]
+                    i += 1
                     k = 0
                     while u >= starts_cdf[k]:
                         k += 1
@@ -334,7 +335,8 @@ class TabularOptionCritic(Learner):
                     while True:
                         # act: a ~ π(·|s, ω)
                         p = pi[s][o]
-                        u = buf[i]; i += 1
+                        u = buf[i]
+                        i += 1
                         a, acc = A - 1, 0.0
                         for b in actions:
                             acc += p[b]
@@ -342,7 +344,8 @@ class TabularOptionCritic(Learner):
                                 a = b
                                 break
                         # world: s′ ~ P(·|s, a)
-                        u = buf[i]; i += 1
+                        u = buf[i]
+                        i += 1
                         c = cdf[s][a]
                         k = 0
                         while u >= c[k]:

@@ -70,10 +70,10 @@ def particle(seeds=SEEDS, budget: int = 600, progress: bool = False) -> dict[str
     for name, policy, x0 in (("structured", particle_structured(), np.zeros(6)),
                              ("unstructured", particle_unstructured(), np.ones(6))):
         def returns(X, policy=policy):
-            return batch_rollout(lambda s: policy.batch_act(X, s), n=len(X), invalid="nan")
+            return batch_rollout(lambda states, X=X, policy=policy: policy.batch_act(X, states), n=len(X), invalid="nan")
 
-        for opt_name, make in (("lecture ES", lambda s: O.LectureES(x0, 1.0, 20, 5, "sigma", seed=s)),
-                               ("lq-CMA-ES", lambda s: O.CMAES(x0, 0.3, seed=s, surrogate=True))):
+        for opt_name, make in (("lecture ES", lambda s, x0=x0: O.LectureES(x0, 1.0, 20, 5, "sigma", seed=s)),
+                               ("lq-CMA-ES", lambda s, x0=x0: O.CMAES(x0, 0.3, seed=s, surrogate=True))):
             eps = []
             for s in seeds:
                 r = O.maximize(None, make(s), max_evals=budget, batch=returns, target=SOLVED_RETURN, progress=False)

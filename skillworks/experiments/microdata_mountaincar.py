@@ -11,8 +11,8 @@ robot control"; Sutton & Barto 2018, "Reinforcement Learning: An Introduction", 
 1. the first episode applies independent uniform actions in [−1, 1] (seeded);
 2. :class:`FeatureLinearModel` is fitted by least squares on every transition so far;
 3. shrinking-horizon iLQR-MPC (:func:`deadline_mpc`, a :class:`skills.lqr.MPC` with a deadline) on
-   the model drives the real car for the next episode; stop at the first episode whose return is > 90 (:func:`episodes_until_solved`),
-   else go to 2.
+   the model drives the real car for the next episode; stop at the first episode whose return is > 90
+   (:func:`episodes_until_solved`), else go to 2.
 
 The count is the number of real episodes until and including that one, the random one too.
 

@@ -68,7 +68,7 @@ from ..commands import Command, check_ranges, doc_summary, experiment_main
 
 __all__ = ["transfer_goals", "transfer_goal", "TransferRun", "four_rooms_transfer", "VARIANTS", "DYNAMICS",
            "Dynamics", "four_rooms", "option_durations", "duration_label", "plot_durations",
-           "TransferConfig", "run_seed", "smooth", "run", "build_parser", "main"]
+           "TransferConfig", "run_seed", "smooth", "run", "main"]
 
 VARIANTS = ("OC 4", "OC 8", "AC-PG", "SARSA(0)")
 Dynamics = Literal["sutton1999", "bacon2017", "published_code"]

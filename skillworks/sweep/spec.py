@@ -64,7 +64,8 @@ import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 __all__ = ["SweepConfigError", "SweepSpec", "EXPERIMENTS", "register_experiment", "load_spec", "resolve_example",
            "build_config", "check_overrides", "init_fields", "check_name", "section"]
@@ -332,7 +333,7 @@ class SweepSpec:
     name: str | None = None
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any], source: str = "sweep") -> "SweepSpec":
+    def from_dict(cls, data: dict[str, Any], source: str = "sweep") -> SweepSpec:
         """Check the shape of a parsed sweep file (keys, seeds, variant names)."""
         if not isinstance(data, dict):
             raise SweepConfigError(f"{source}: a sweep is a table/object, got {type(data).__name__}")
