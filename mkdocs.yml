@@ -23,6 +23,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Concepts: concepts.md
+  - Architecture: architecture.md
   - How-to guides:
       - Your own skill: howto/skill.md
       - Your own world or layout: howto/world.md

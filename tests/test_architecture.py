@@ -1,6 +1,6 @@
 """The layout: who imports whom, module sizes, the scripts of examples/, and what the wheel holds.
 
-Rules (README, "Architecture"): ``worlds`` imports none of ours; ``options`` may import
+Rules (docs/architecture.md): ``worlds`` imports none of ours; ``options`` may import
 ``worlds``; ``skills`` imports only ``options.values``, ``options.transition``,
 ``options.checkpoint`` and ``options.protocol`` of options; ``options`` never imports
 ``skills``; ``skillworks`` (the application) imports all three; nothing imports
