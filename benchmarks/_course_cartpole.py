@@ -22,7 +22,7 @@ peer's), and the probability that a run of ours beats one of the peer's — fewe
 greedy mean (``_report.seed_summary``; a seed that misses counts as ``BUDGET + 1`` in the IQM, as in
 the median, and loses to every seed that does not).
 
-``python benchmarks/_course_cartpole.py [--seeds K] [--first-seed S] [--budget N] [--workers W]``
+``python -m benchmarks._course_cartpole [--seeds K] [--first-seed S] [--budget N] [--workers W]``
 """
 
 from __future__ import annotations
@@ -33,11 +33,9 @@ import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
+from benchmarks._report import emit, seed_summary
 
 BUDGET = 1000
 SEEDS = (10, 11, 12, 13, 14)

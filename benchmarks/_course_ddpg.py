@@ -23,7 +23,7 @@ medians: the IQM over the seeds with its 95 % stratified-bootstrap interval, the
 probability that a seed of ours ends with a higher return than one of the peer's
 (``_report.seed_summary``).
 
-``python benchmarks/_course_ddpg.py [--budget N] [--seeds K] [--workers W]`` (run it in
+``python -m benchmarks._course_ddpg [--budget N] [--seeds K] [--workers W]`` (run it in
 the venv that has stable-baselines3).  At the defaults the 20 runs take about 10 CPU-minutes
 (some 5 minutes of wall time with two workers on an idle 2-core machine).
 """
@@ -36,13 +36,11 @@ import statistics
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
+from benchmarks._report import emit, seed_summary
 
 BUDGET = 10_000
 SEEDS = (1, 2, 3, 4, 5)

@@ -19,20 +19,17 @@ Figure ``pendulum_nac_vs_reinforce``: value = NAC's median episodes, ratio = REI
 stratified-bootstrap interval, REINFORCE's, and the probability that a NAC run needs fewer
 episodes than a REINFORCE run (``_report.seed_summary``; a run that never reaches the level counts
 as ``BUDGET + 1`` in the IQM and loses to every run that does).
-``python benchmarks/_course_natural.py`` (about 2–4 min).
+``python -m benchmarks._course_natural`` (about 2–4 min).
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skillworks.experiments.pendulum_natural import (BUDGET, SEEDS, THRESHOLD, WINDOW,  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from skillworks.experiments.pendulum_natural import (BUDGET, SEEDS, THRESHOLD, WINDOW,
                                                      pendulum_nac_vs_reinforce)
 
 HARDER = -500.0

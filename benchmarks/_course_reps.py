@@ -18,22 +18,19 @@ Figure ``particle_reps_episodes`` (ratio = ours / peer; extra keys: the per-seed
 the IQM over the seeds with its 95 % stratified-bootstrap interval, pycma's, and the probability
 that a REPS run needs fewer episodes than a pycma run, from ``_report.seed_summary``; an unsolved
 run counts as ``BUDGET + 1`` in the IQM and loses to every solved run).
-``python benchmarks/_course_reps.py``.
+``python -m benchmarks._course_reps``.
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from benchmarks.bench_es import BUDGET, SEEDS, episodes, pycma_direct, task  # noqa: E402
-from skills.policies import particle_structured  # noqa: E402
-from skills.reps import REPS  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from benchmarks.bench_es import BUDGET, SEEDS, episodes, pycma_direct, task
+from skills.policies import particle_structured
+from skills.reps import REPS
 
 
 def _finite(v: float) -> float | None:

@@ -18,18 +18,15 @@ velocity error in ``seds_fit_error``) and is trapped more often by the walls.
 figures are optimistic for SEDS.  Each success figure also carries the IQM of the per-seed success
 fractions with its 95 % stratified-bootstrap interval, the DMP's, and the probability that a seed's
 SEDS fraction exceeds a seed's DMP fraction (``_report.seed_summary``).
-``python benchmarks/_course_seds.py`` (about 1 min on 2 cores).
+``python -m benchmarks._course_seds`` (about 1 min on 2 cores).
 """
 
 from __future__ import annotations
 
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skillworks.experiments.seds_hallway import SedsHallwayConfig, run  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from skillworks.experiments.seds_hallway import SedsHallwayConfig, run
 
 PEER = "DMP (skillworks)"
 SMALL_MARGIN = 0.05

@@ -21,22 +21,19 @@ from random starts, then 20 greedy episodes are scored.
   skill-training steps (first seed of each goal; ``flat_full_budget_steps``, median).
   ``eval_steps`` / ``peer_eval_steps``: mean primitive steps of the greedy episodes.
 
-``python benchmarks/_discovery_continuous.py`` (about 4.5 min of CPU; ``--full`` for 10 seeds).
+``python -m benchmarks._discovery_continuous`` (about 4.5 min of CPU; ``--full`` for 10 seeds).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skillworks.experiments.discovery_continuous import DiscoveryContinuousConfig, run  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from skillworks.experiments.discovery_continuous import DiscoveryContinuousConfig, run
 
 SEEDS, FULL_SEEDS = 3, 10
 

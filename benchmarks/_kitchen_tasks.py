@@ -17,7 +17,7 @@
 ``kitchen3_flat_ppo_success`` and ``kitchen_hierarchy_flat_sac_success`` (median over seeds; both budgets,
 the IQM and its 95 % stratified-bootstrap interval as extra keys) and draws
 ``docs/img/kitchen_hierarchy.png`` (fraction cleared against primitive steps, every agent).
-``python benchmarks/_kitchen_tasks.py --quick`` is a small smoke run; ``--results FILE`` saves every
+``python -m benchmarks._kitchen_tasks --quick`` is a small smoke run; ``--results FILE`` saves every
 per-seed curve and ``--from-results FILE`` reports and plots them again without running anything.
 """
 
@@ -27,22 +27,19 @@ import argparse
 import functools
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from benchmarks._report import emit, per_seed, seed_summary
+from options.kitchen import kitchen_world
+from skills.kitchen import load_skills
+from skillworks.experiments.kitchen import KitchenConfig, learn_high_level, training_info
+from skillworks.baselines import ALGOS, flat_budget, flat_seeds
+from skillworks.processes import pool_map
 
-from benchmarks._report import emit, per_seed, seed_summary  # noqa: E402
-from options.kitchen import kitchen_world  # noqa: E402
-from skills.kitchen import load_skills  # noqa: E402
-from skillworks.experiments.kitchen import KitchenConfig, learn_high_level, training_info  # noqa: E402
-from skillworks.baselines import ALGOS, flat_budget, flat_seeds  # noqa: E402
-from skillworks.processes import pool_map  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 PLOT = ROOT / "docs" / "img" / "kitchen_hierarchy.png"
 PPO_KWARGS = {"n_envs": 8, "n_steps": 256, "batch_size": 256}

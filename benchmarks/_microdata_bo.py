@@ -24,26 +24,23 @@ stratified-bootstrap interval, the peer's, and the probability that a BayesOpt r
 episodes than an lq-CMA-ES run (an unsolved run loses to every solved one), from
 ``_report.seed_summary``.
 
-Figure: ``particle_bo_episodes``.  ``python benchmarks/_microdata_bo.py``
+Figure: ``particle_bo_episodes``.  ``python -m benchmarks._microdata_bo``
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from benchmarks.bench_es import BUDGET as PEER_BUDGET  # noqa: E402
-from benchmarks.bench_es import episodes, optimisers, task  # noqa: E402
-from skills import optimizers as O  # noqa: E402
-from skills.bayesopt import BayesOpt  # noqa: E402
-from skills.policies import particle_structured  # noqa: E402
-from worlds.particle import SOLVED_RETURN  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from benchmarks.bench_es import BUDGET as PEER_BUDGET
+from benchmarks.bench_es import episodes, optimisers, task
+from skills import optimizers as O
+from skills.bayesopt import BayesOpt
+from skills.policies import particle_structured
+from worlds.particle import SOLVED_RETURN
 
 SEEDS = tuple(range(1, 11))
 BUDGET = 100

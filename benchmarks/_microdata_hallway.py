@@ -17,21 +17,18 @@
   count that does not reach the goal is its budget + 1, 11 or 641 episodes, in the IQM and loses
   to every count that does).
 
-``python benchmarks/_microdata_hallway.py``
+``python -m benchmarks._microdata_hallway``
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, model_based_episodes,  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, model_based_episodes,
                                                       peer_episodes)
 
 SEEDS = tuple(range(10))

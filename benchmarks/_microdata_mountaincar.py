@@ -11,22 +11,19 @@
   that a model-based run needs fewer episodes than an ES run (``_report.seed_summary``; an unsolved
   run counts as its budget + 1, 11 or 1001 episodes, in the IQM and loses to every solved run).
 
-``python benchmarks/_microdata_mountaincar.py``
+``python -m benchmarks._microdata_mountaincar``
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skillworks.experiments.course import mountaincar  # noqa: E402
-from skillworks.experiments.microdata_mountaincar import MountainCarConfig, mountaincar_model_based  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from skillworks.experiments.course import mountaincar
+from skillworks.experiments.microdata_mountaincar import MountainCarConfig, mountaincar_model_based
 
 SEEDS = tuple(range(1, 11))
 ES_POPSIZE, ES_ITERATIONS = 100, 10

@@ -15,23 +15,20 @@
   3 supervised rounds, on the true model) ends held; peer: iLQR-MPC on the true model from the
   same starts (goal ≥ 0.9).
 
-``python benchmarks/_microdata_pendulum.py``
+``python -m benchmarks._microdata_pendulum``
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skills.gps import GPSConfig  # noqa: E402
-from skills.lqr import MPCConfig  # noqa: E402
-from skillworks.experiments.microdata import (MicrodataConfig, gps_success, pendulum_swingup,  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from skills.gps import GPSConfig
+from skills.lqr import MPCConfig
+from skillworks.experiments.microdata import (MicrodataConfig, gps_success, pendulum_swingup,
                                               qlearning_episodes)
 
 SEEDS = tuple(range(1, 11))

@@ -17,7 +17,7 @@ on two otherwise idle cores is about half of it), and the end-to-end fraction ``
 pool start-up, load imbalance at the tail, the final plots and any load from other processes.
 No peer: null.
 
-Usage: ``python benchmarks/bench_ablations.py`` (no arguments).
+Usage: ``python -m benchmarks.bench_ablations`` (no arguments).
 """
 
 from __future__ import annotations
@@ -29,10 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-try:
-    from benchmarks._report import emit
-except ImportError:  # run as a script: benchmarks/ is on sys.path
-    from _report import emit
+from benchmarks._report import emit
 
 from skillworks.experiments.ablations import suite
 from skillworks.sweep import Sweep

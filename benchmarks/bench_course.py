@@ -11,16 +11,16 @@
   demonstrations' region (``_course_seds.py``);
 * ``particle_reps_episodes``: episodic REPS on the particle task against pycma (``_course_reps.py``).
 
-Each part runs alone too: ``python benchmarks/_course_ddpg.py``.
+Each part runs alone too: ``python -m benchmarks._course_ddpg``.
 """
 
 from __future__ import annotations
 
-import _course_cartpole
-import _course_ddpg
-import _course_natural
-import _course_reps
-import _course_seds
+from benchmarks import _course_cartpole
+from benchmarks import _course_ddpg
+from benchmarks import _course_natural
+from benchmarks import _course_reps
+from benchmarks import _course_seds
 
 
 def main() -> None:

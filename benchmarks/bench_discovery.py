@@ -51,7 +51,7 @@ optimal ones when the run stopped: how far off the censored runs are), ``sweeps`
 ``peer_sweeps`` (median over goals of SMDP value-iteration sweeps until every state's value
 is within 1% of V*), and the number of options.
 
-Usage: ``python benchmarks/bench_discovery.py`` (``--seeds N`` learner seeds per layout,
+Usage: ``python -m benchmarks.bench_discovery`` (``--seeds N`` learner seeds per layout,
 ``--layouts N``, ``--goals N`` four-rooms goals, ``--four-rooms-seeds N``, ``--slip p`` for the
 four rooms, ``--skip-four-rooms``, ``--skip-continuous``).  About 7 minutes of CPU time at the defaults
 (single process), most of it the primitives' long first episodes on the random layouts, then about 4
@@ -66,26 +66,24 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 import networkx as nx
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from options.discovery import discover, empirical_model  # noqa: E402
-from options.hallway import dead_end_rooms, hallway_options  # noqa: E402
-from options.env import OptionsEnv  # noqa: E402
-from options.learners import QLearning  # noqa: E402
-from options.models import (TabularMDP, iterations_to_accuracy, min_expected_steps, option_model,  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from options.discovery import discover, empirical_model
+from options.hallway import dead_end_rooms, hallway_options
+from options.env import OptionsEnv
+from options.learners import QLearning
+from options.models import (TabularMDP, iterations_to_accuracy, min_expected_steps, option_model,
                             option_models, primitive_options, smdp_value_iteration)
-from options.transition import Transition  # noqa: E402
-from skillworks import stats  # noqa: E402
-from worlds.grid import GridWorld, slip_model, successor_table  # noqa: E402
-from worlds.layout import Layout  # noqa: E402
-from worlds.layout_gen import random_layout  # noqa: E402
-from worlds.layouts import FOUR_ROOMS, START  # noqa: E402
+from options.transition import Transition
+from skillworks import stats
+from worlds.grid import GridWorld, slip_model, successor_table
+from worlds.layout import Layout
+from worlds.layout_gen import random_layout
+from worlds.layouts import FOUR_ROOMS, START
 
 SLIP = 0.0
 """Default probability that another move replaces the intended one."""

@@ -16,7 +16,7 @@ RMS = ``sqrt(mean_k ‖y_k − y_demo(t_k)‖²)`` against the analytic demo at 
 sample times.  BLAS is pinned to one thread (before NumPy loads) for every library alike:
 on a shared 2-core machine OpenBLAS threads make small solves 20× slower.
 
-Usage: ``python benchmarks/bench_dmp.py [--repeats N] [--plot docs/img/dmp_goals.png]``.
+Usage: ``python -m benchmarks.bench_dmp [--repeats N] [--plot docs/img/dmp_goals.png]``.
 Prints a report, then one JSON line per figure: ``dmp_rollout_100`` (ratio = peer/ours),
 ``dmp_rms`` (ratio = ours/peer), ``dmp_fit`` (ratio = peer/ours), ``dmp_closed_loop_100`` (no peer).
 """
@@ -37,10 +37,7 @@ import numpy as np  # noqa: E402
 
 from skills.dmp import DMP, PointMass  # noqa: E402
 
-try:
-    from benchmarks._report import emit  # noqa: E402
-except ImportError:  # run as a script: benchmarks/ is on sys.path
-    from _report import emit  # noqa: E402
+from benchmarks._report import emit  # noqa: E402
 
 N_SAMPLES, N_BASIS, POP = 500, 50, 100
 

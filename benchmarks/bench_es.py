@@ -17,7 +17,7 @@ peer's, and the probability that a run of ours needs fewer episodes than one of 
 (``benchmarks/_report.py``'s ``seed_summary``; an unsolved run counts as ``BUDGET + 1`` in the
 IQM and loses to every solved run).
 
-``python benchmarks/bench_es.py [--bo]`` (``--bo`` adds Bayesian optimisation with a
+``python -m benchmarks.bench_es [--bo]`` (``--bo`` adds Bayesian optimisation with a
 100-episode budget, which takes minutes).
 """
 
@@ -25,18 +25,16 @@ from __future__ import annotations
 
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from skills import optimizers as O  # noqa: E402
-from skills.bayesopt import BayesOpt  # noqa: E402
-from skills.policies import particle_structured, particle_unstructured  # noqa: E402
-from worlds.particle import SOLVED_RETURN, batch_rollout  # noqa: E402
+from skills import optimizers as O
+from skills.bayesopt import BayesOpt
+from skills.policies import particle_structured, particle_unstructured
+from worlds.particle import SOLVED_RETURN, batch_rollout
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
+from benchmarks._report import emit, seed_summary
 
 SEEDS = (1, 2, 3, 4, 5)
 BUDGET = 2000

@@ -30,7 +30,7 @@ machine slows both sides alike rather than whichever runs while it peaks):
 The two runs alternate (ours, peer, ours, peer, …) so both see the same machine load.
 Add further figures as one function each and call them from :func:`main`.
 
-Usage: ``python benchmarks/bench_gridworld.py`` (every figure) or ``python benchmarks/bench_gridworld.py
+Usage: ``python -m benchmarks.bench_gridworld`` (every figure) or ``python -m benchmarks.bench_gridworld
 hallway`` (the two hallway figures only).
 """
 
@@ -44,16 +44,13 @@ from importlib.metadata import version
 
 os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")  # simpleenvs imports pygame
 
-import gymnasium as gym  # noqa: E402
-import numpy as np  # noqa: E402
+import gymnasium as gym
+import numpy as np
 
-try:
-    from benchmarks._report import emit
-except ImportError:  # run as a script: benchmarks/ is on sys.path
-    from _report import emit
+from benchmarks._report import emit
 
-import worlds  # noqa: E402,F401  (registers worlds/GridFourRooms-v0)
-from worlds.grid import BatchedGridWorld, GridWorld  # noqa: E402
+import worlds  # noqa: F401  (registers worlds/GridFourRooms-v0)
+from worlds.grid import BatchedGridWorld, GridWorld
 
 STEPS = 200_000
 REPEATS = 3

@@ -31,7 +31,7 @@ stratified bootstrap interval, beside the peer's and the probability of improvem
 (``benchmarks/_report.py``'s ``seed_summary``; Agarwal et al., 2021, "Deep Reinforcement Learning at the
 Edge of the Statistical Precipice").
 
-Run ``python benchmarks/bench_hierarchy.py`` (``--seeds``, ``--flat-steps``, ``--full``, ``--algos``,
+Run ``python -m benchmarks.bench_hierarchy`` (``--seeds``, ``--flat-steps``, ``--full``, ``--algos``,
 ``--tasks``).  Each task function takes ``seeds``, ``flat_steps``, ``full``, ``algos`` and ``workers`` and
 returns its JSON lines.
 """
@@ -41,16 +41,13 @@ from __future__ import annotations
 import argparse
 import functools
 import os
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
-from benchmarks._report import emit, per_seed, seed_summary  # noqa: E402
-from skillworks.baselines import ALGOS, flat_budget, flat_seeds  # noqa: E402
+from benchmarks._report import emit, per_seed, seed_summary
+from skillworks.baselines import ALGOS, flat_budget, flat_seeds
 
 NAMES = {"ppo": "PPO", "sac": "SAC"}
 

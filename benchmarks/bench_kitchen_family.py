@@ -22,23 +22,20 @@ from __future__ import annotations
 
 import argparse
 import os
-import sys
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from benchmarks._report import emit
+from options.kitchen_tasks import order_high_level_env, order_world, rank_policy
+from options.learners import QLearning
+from options.smdp import run_decisions
+from skills.kitchen import load_skills
+from skillworks.processes import pool_map
 
-from benchmarks._report import emit  # noqa: E402
-from options.kitchen_tasks import order_high_level_env, order_world, rank_policy  # noqa: E402
-from options.learners import QLearning  # noqa: E402
-from options.smdp import run_decisions  # noqa: E402
-from skills.kitchen import load_skills  # noqa: E402
-from skillworks.processes import pool_map  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 TASKS = ((3, 2, 0), (4, 2, 1), (5, 1, 2))
 """(n_dishes, difficulty, task_seed) of the measured tasks."""

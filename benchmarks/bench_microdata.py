@@ -41,31 +41,28 @@ Then, from their own files (each also runs alone):
   skill from a linear model and MPC along the planner path, episodes of interaction until 0.9
   held-out success, beside the DMP and CEM skills counted the same way.
 
-``python benchmarks/bench_microdata.py``
+``python -m benchmarks.bench_microdata``
 """
 
 from __future__ import annotations
 
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import _microdata_bo  # noqa: E402
-import _microdata_hallway  # noqa: E402
-import _microdata_mountaincar  # noqa: E402
-import _microdata_pendulum  # noqa: E402
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from benchmarks.bench_es import episodes as es_episodes  # noqa: E402
-from benchmarks.bench_es import pycma_direct, task  # noqa: E402
-from skills import optimizers as O  # noqa: E402
-from skills.dynamics import LinearGaussianModel, TransitionBuffer  # noqa: E402
-from skills.lqr import MPC, MPCConfig, QuadraticCost  # noqa: E402
-from skills.policies import particle_structured  # noqa: E402
-from worlds.particle import MAX_FORCE, SOLVED_RETURN, TARGET, ParticleEnv  # noqa: E402
+from benchmarks import _microdata_bo
+from benchmarks import _microdata_hallway
+from benchmarks import _microdata_mountaincar
+from benchmarks import _microdata_pendulum
+from benchmarks._report import emit, seed_summary
+from benchmarks.bench_es import episodes as es_episodes
+from benchmarks.bench_es import pycma_direct, task
+from skills import optimizers as O
+from skills.dynamics import LinearGaussianModel, TransitionBuffer
+from skills.lqr import MPC, MPCConfig, QuadraticCost
+from skills.policies import particle_structured
+from worlds.particle import MAX_FORCE, SOLVED_RETURN, TARGET, ParticleEnv
 
 SEEDS = tuple(range(1, 11))
 MAX_EPISODES = 10

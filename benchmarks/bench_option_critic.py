@@ -40,22 +40,19 @@ exact ``Q_O*`` of the hallway options (:func:`skillworks.experiments.option_lear
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:  # run as a script: benchmarks/ is sys.path[0], the repository root is not
-    sys.path.insert(0, str(ROOT))
-
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from options.critic import OptionCriticConfig, mean_floor  # noqa: E402
-from skillworks.experiments.option_critic import (  # noqa: E402
+from benchmarks._report import emit, seed_summary
+from options.critic import OptionCriticConfig, mean_floor
+from skillworks.experiments.option_critic import (
     four_rooms, four_rooms_transfer, option_durations, transfer_goals,
 )
-from worlds.grid import GridWorld  # noqa: E402
-from worlds.layouts import G1  # noqa: E402
+from worlds.grid import GridWorld
+from worlds.layouts import G1
+
+ROOT = Path(__file__).resolve().parent.parent
 
 SEEDS = range(10)
 DELIBERATION_COSTS = (0.0, 0.01, 0.02)

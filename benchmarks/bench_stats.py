@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from _report import emit
+from benchmarks._report import emit
 from skillworks import stats
 
 TAUS = np.linspace(0.0, 1.2, 13)

@@ -30,18 +30,15 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import sys
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parent.parent
-if str(ROOT) not in sys.path:
-    sys.path.insert(0, str(ROOT))
+from benchmarks._report import emit, seed_summary
+from skillworks import stats
+from skillworks.experiments.kitchen_transfer import TransferConfig, run
 
-from benchmarks._report import emit, seed_summary  # noqa: E402
-from skillworks import stats  # noqa: E402
-from skillworks.experiments.kitchen_transfer import TransferConfig, run  # noqa: E402
+ROOT = Path(__file__).resolve().parent.parent
 
 
 def figures(cfg: TransferConfig, results: str | None = None) -> list[dict]:

@@ -28,7 +28,7 @@ other load; the median of the paired rounds' ratios is printed too):
 * ``render_ms`` — milliseconds per 256×256 ``rgb_array`` frame of the kitchen with
   four blocks (the busiest picture; the four rooms is printed too).  No peer.
 
-Usage: ``python benchmarks/bench_worlds.py`` (no arguments).
+Usage: ``python -m benchmarks.bench_worlds`` (no arguments).
 """
 
 from __future__ import annotations
@@ -47,10 +47,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 
-try:
-    from benchmarks._report import emit
-except ImportError:  # run as a script: benchmarks/ is on sys.path
-    from _report import emit
+from benchmarks._report import emit
 
 import worlds  # noqa: F401  (registers worlds/FourRooms-v0, worlds/Kitchen-v0)
 from worlds.four_rooms import FourRoomsEnv

@@ -22,7 +22,7 @@ from typing import Annotated
 import tyro
 from tqdm.auto import tqdm
 
-from .commands import UsageError, command_main, doc_summary, parse
+from .commands import UsageError, command_main, doc_summary, parse, plain_text
 from .processes import popen, terminate_on_sigterm
 from .runs import default_run_dir
 
@@ -62,15 +62,17 @@ def _doc_line(path: Path) -> str:
         doc = ast.get_docstring(ast.parse(path.read_text(encoding="utf-8")))
     except (SyntaxError, UnicodeDecodeError):
         doc = None
-    return doc.strip().splitlines()[0] if doc else str(path)
+    return plain_text(doc.strip().splitlines()[0]) if doc else str(path)
 
 
 def _run_one(path: Path, log: Path, figures: Path, echo: bool) -> int:
-    """Run one script from its checkout's root; tee its stdout to ``log``, its JSON figure lines to ``figures``."""
+    """Run one benchmark as ``python -m benchmarks.<name>`` from its checkout's root; tee its stdout to ``log``,
+    its JSON figure lines to ``figures``."""
     root = path.parent.parent
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep)}
+    command = [sys.executable, "-m", f"{path.parent.name}.{path.stem}"]
     with open(log, "w", encoding="utf-8") as report, open(figures, "a", encoding="utf-8") as figs, \
-            popen([sys.executable, str(path)], cwd=root, env=env, stdout=subprocess.PIPE, text=True) as proc, \
+            popen(command, cwd=root, env=env, stdout=subprocess.PIPE, text=True) as proc, \
             terminate_on_sigterm(proc.terminate):  # the script (and its workers) end with us
         for line in proc.stdout:
             report.write(line)

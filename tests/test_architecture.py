@@ -131,6 +131,24 @@ def test_benchmarks_import_skillworks_not_examples():
         assert not {m for m in imports_of(path) if m.startswith("examples")}, path.name
 
 
+@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: p.name)
+def test_benchmarks_are_a_package_that_edits_no_path_and_imports_nothing_private_of_the_library(path):
+    """``python -m benchmarks.bench_x``: siblings come as ``benchmarks.<module>``, never through ``sys.path``;
+    of the library packages only public modules and names are imported."""
+    assert (ROOT / "benchmarks" / "__init__.py").exists()
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr == "path" and getattr(node.value, "id", None) == "sys":
+            pytest.fail(f"{path.name} uses sys.path (line {node.lineno})")
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                assert not alias.name.startswith(("_", "bench_")), f"{path.name}: import {alias.name}"
+        if isinstance(node, ast.ImportFrom) and node.level == 0 and (node.module or "").split(".")[0] in PACKAGES:
+            private = [a.name for a in node.names if a.name.startswith("_")]
+            assert not private and not any(part.startswith("_") for part in node.module.split(".")), \
+                f"{path.name} imports private {node.module} {private}"
+
+
 # --------------------------------------------------------------------------- the wheel
 
 @pytest.fixture(scope="module")

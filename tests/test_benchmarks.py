@@ -84,10 +84,9 @@ def _fake_benchmarks(monkeypatch) -> dict:
     figure the values at their caps (ours, peer)."""
     from types import SimpleNamespace as NS
 
-    monkeypatch.syspath_prepend(str(SCRIPTS[0].parent))
-    mods = {m: importlib.import_module(m) for m in ("bench_es", "bench_microdata", "_microdata_bo", "_microdata_hallway",
-                                                    "_microdata_mountaincar", "_microdata_pendulum", "_course_natural",
-                                                    "_course_reps", "_course_seds")}
+    mods = {m: importlib.import_module(f"benchmarks.{m}")
+            for m in ("bench_es", "bench_microdata", "_microdata_bo", "_microdata_hallway", "_microdata_mountaincar",
+                      "_microdata_pendulum", "_course_natural", "_course_reps", "_course_seds")}
     inf = float("inf")
     es = dict(zip(range(1, 11), [40.0, 60, inf, 50, 70, 45, 65, 55, 75, 35]))
     cma = dict(zip(range(1, 11), [100.0, 80, 120, inf, 90, 95, 85, 110, 105, 99]))
@@ -183,9 +182,7 @@ def test_every_seed_aggregate_figure_carries_the_iqm_of_its_values_at_their_caps
 
 
 def test_the_course_learners_print_their_iqm_keys_at_a_tiny_size(monkeypatch, capsys):
-    monkeypatch.syspath_prepend(str(SCRIPTS[0].parent))
-    import _course_cartpole
-    import _course_ddpg
+    from benchmarks import _course_cartpole, _course_ddpg
 
     _course_cartpole.figures(seeds=(10, 11), budget=3, workers=1)
     _course_ddpg.figures(budget=20, seeds=(1, 2), workers=1)

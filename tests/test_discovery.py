@@ -236,11 +236,7 @@ def test_discover_with_a_radius_equals_limit_initiation_of_its_options():
 
 def test_limited_initiation_keeps_first_episodes_no_longer_than_primitives_on_random_layouts():
     """Exact expected first-episode steps (every available option equally likely, Q₀ = 0) on random layouts."""
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_discovery import first_episode_steps
+    from benchmarks.bench_discovery import first_episode_steps
 
     ratios = []
     for seed in range(6):

@@ -150,11 +150,8 @@ def test_bad_input_raises(samples):
 
 def test_benchmark_emits_both_figures_from_the_results(monkeypatch, capsys):
     import json
-    import sys
-    from pathlib import Path
 
-    monkeypatch.syspath_prepend(str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import _discovery_continuous as bench
+    from benchmarks import _discovery_continuous as bench
 
     goals = [[1, 1], [3, 6]]
     rows = lambda values, **kw: [{"success": v, "learning_steps": 100, "eval_steps": 50.0, **kw}  # noqa: E731
@@ -176,4 +173,3 @@ def test_benchmark_emits_both_figures_from_the_results(monkeypatch, capsys):
     assert second["peer_value"] == pytest.approx(0.125) and second["flat_full_budget_success"] == 0.5
     assert second["peer_budget_steps"] == 300 and second["budget_steps"] == 100
     assert "iqm_low" in first and "probability_of_improvement" in second
-    sys.modules.pop("_discovery_continuous", None)
