@@ -78,7 +78,7 @@ from options.env import OptionsEnv
 from options.learners import QLearning
 from options.models import (TabularMDP, iterations_to_accuracy, min_expected_steps, option_model,
                             option_models, primitive_options, smdp_value_iteration)
-from options.transition import Transition
+from options.core.transition import Transition
 from skillworks import stats
 from worlds.grid import GridWorld, slip_model, successor_table
 from worlds.layout import Layout

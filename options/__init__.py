@@ -1,10 +1,10 @@
 """Options: transitions, value estimators, options and their execution, learners, models, graph."""
 
-from .transition import Transition
+from .core.transition import Transition
 
 __all__ = ["Transition"]
 
-from .values import (
+from .core.values import (
     TD0,
     Linear,
     MonteCarlo,

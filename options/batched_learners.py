@@ -57,7 +57,8 @@ from worlds.grid import GridWorld
 from worlds.grid_model import slip_thresholds
 
 from .execution import DEFAULT_MAX_OPTION_STEPS, RunawayOptionError
-from .option import TabularOption, check_count, check_gamma, check_natural
+from .option import TabularOption
+from .core.checks import check_count, check_gamma, check_natural
 
 __all__ = ["BATCHED_LEARNERS", "BatchedConfig", "TabularRun", "BatchedResult", "learn_runs", "learn_seeds"]
 

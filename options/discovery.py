@@ -6,7 +6,7 @@ world or from sampled experience:
 
 * ``world`` gives the undirected transition graph — a :class:`~worlds.layout.Layout`,
   a successor table ``next_state[s, a]``, a ``networkx.Graph`` over states
-  ``0 … n−1``, or samples: a sequence of :class:`~options.transition.Transition`
+  ``0 … n−1``, or samples: a sequence of :class:`~options.core.transition.Transition`
   or of ``(s, s')`` pairs (an edge per observed move ``s ≠ s'``, as
   :func:`options.graph.experience_graph`).  :func:`adjacency` is its matrix ``W``.
 * ``dynamics`` trains the option policies — ``P[s, a, s']``, a
@@ -58,8 +58,9 @@ from worlds.layout import Layout
 
 from .graph import discover_options, transition_graph
 from .models import TabularMDP, min_expected_steps
-from .option import TabularOption, check_count, check_gamma
-from .transition import Transition
+from .option import TabularOption
+from .core.checks import check_count, check_gamma
+from .core.transition import Transition
 
 __all__ = [
     "METHODS",

@@ -6,7 +6,7 @@ Description
 wrapper runs one option to its termination by call-and-return
 (:func:`options.execution.run_option`) and returns the SMDP transition.
 After every step, :attr:`OptionsEnv.transition` holds that exact
-:class:`~options.transition.Transition` ``(s, o, Σγ^i r_i, s', γ^k, terminated,
+:class:`~options.core.transition.Transition` ``(s, o, Σγ^i r_i, s', γ^k, terminated,
 truncated, k)`` in the wrapper's observation space, and :attr:`OptionsEnv.trace` the
 primitive steps of the option in the world's observations (what intra-option
 learners consume).  The learners of :mod:`options` read these two attributes; no
@@ -98,8 +98,9 @@ import numpy as np
 from gymnasium import spaces
 
 from .execution import DEFAULT_MAX_OPTION_STEPS, run_option
-from .option import Option, check_count, check_gamma, initiation_masks
-from .transition import Transition
+from .option import Option, initiation_masks
+from .core.checks import check_count, check_gamma
+from .core.transition import Transition
 
 __all__ = ["OptionsEnv"]
 

@@ -33,8 +33,10 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .option import Option, check_count, check_gamma
-from .transition import Transition
+from .option import Option
+
+from .core.checks import check_count, check_gamma
+from .core.transition import Transition
 
 __all__ = ["OptionResult", "RunawayOptionError", "run_option", "DEFAULT_MAX_OPTION_STEPS"]
 

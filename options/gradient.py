@@ -10,12 +10,12 @@ with ``x(s)`` one-hot (tabular: ``θ`` is a ``[n_states, n_options]`` table) or
     ∇_θ log π(o|s) = x(s) (e_o − π(·|s))ᵀ        (zero for options outside O(s)).
 
 REINFORCE with a baseline on the SMDP transitions ``(s_t, o_t, R_t, d_t)`` of one
-episode (``R_t = Σ γ^i r_i`` and ``d_t = γ^k`` of the option, :mod:`options.transition`):
+episode (``R_t = Σ γ^i r_i`` and ``d_t = γ^k`` of the option, :mod:`options.core.transition`):
 
-    G_t = R_t + d_t G_{t+1}                         (options.values.discounted_returns)
+    G_t = R_t + d_t G_{t+1}                         (options.core.values.discounted_returns)
     θ  ← θ + α Γ_t (G_t − b(s_t)) ∇_θ log π(o_t|s_t),    Γ_t = Π_{i<t} d_i
 
-where ``b`` is any shared value estimator of :mod:`options.values` (``MonteCarlo``,
+where ``b`` is any shared value estimator of :mod:`options.core.values` (``MonteCarlo``,
 ``TD0``, … on a ``Tabular`` or ``Linear`` representation), evaluated before it
 learns from the episode, and then updated with the same transitions.  All
 scores use the ``θ`` that chose the options (the update is applied at the
@@ -33,12 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from . import checkpoint
+from .core import checkpoint
 from .models import OptionModels
-from .protocol import check_mask
+from .core.protocol import check_mask
 from .smdp import OptionLearner
-from .transition import Transition
-from .values import Estimator, discounted_returns, load_estimator
+from .core.transition import Transition
+from .core.values import Estimator, discounted_returns, load_estimator
 
 __all__ = ["SoftmaxOptionPolicy", "OptionPolicyGradient", "OptionPGConfig", "policy_values"]
 
@@ -128,7 +128,7 @@ class OptionPolicyGradient(OptionLearner):
         n_options: number of options (the columns of ``θ``).
         n_states: tabular policy over integer states; or ``features`` + ``n_features`` for a linear one.
         alpha: policy step size.
-        baseline: a shared estimator from :mod:`options.values` (e.g.
+        baseline: a shared estimator from :mod:`options.core.values` (e.g.
             ``MonteCarlo(Tabular(n_states))``), or ``None`` for plain REINFORCE.
         discount_weighting: multiply each term by ``Γ_t``.
         seed: seeds option sampling.
@@ -145,7 +145,7 @@ class OptionPolicyGradient(OptionLearner):
         self.config = OptionPGConfig(float(alpha), bool(discount_weighting), seed)
         self.policy = SoftmaxOptionPolicy(n_options, n_states, features, n_features)
         if baseline is not None and not isinstance(baseline, Estimator):
-            raise TypeError(f"baseline must be an options.values estimator, got {type(baseline).__name__}")
+            raise TypeError(f"baseline must be an options.core.values estimator, got {type(baseline).__name__}")
         self.baseline = baseline
         self._episode: list[Transition] = []
         self._masks: list[np.ndarray | None] = []

@@ -57,7 +57,7 @@ from worlds.layout import Layout
 
 from .models import OptionModels, TabularMDP, smdp_value_iteration
 from .option import Option, TabularOption
-from .transition import Transition
+from .core.transition import Transition
 
 __all__ = [
     "HierarchyError",

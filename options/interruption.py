@@ -96,7 +96,7 @@ def run_episode(env, rule: InterruptionRule, gamma: float, interrupt: bool = Tru
 
     Runs :func:`options.smdp.run_decisions` on an :class:`~options.env.OptionsEnv` over
     ``rule.options`` (``interruption=rule`` when ``interrupt``); ``seed`` seeds the reset.
-    Returns the per-episode statistics of :mod:`options.protocol` plus ``interruptions``.
+    Returns the per-episode statistics of :mod:`options.core.protocol` plus ``interruptions``.
     """
     smdp = OptionsEnv(env, rule.options, gamma, max_steps=max_steps, interruption=rule if interrupt else None)
     stats = run_decisions(smdp, lambda obs, mask: rule.choose(obs), seed=seed)

@@ -3,7 +3,7 @@
 Every learner here works on Markov options over integer states whose policy can be
 queried for ``π_o(a|s)`` (:meth:`options.option.Option.action_probabilities`: tabular
 and primitive options, options built with ``probabilities=``, …) and consumes the one
-transition type (:mod:`options.transition`).
+transition type (:mod:`options.core.transition`).
 
 **Intra-option Q-learning.**  After every *primitive* step ``(s, a, r, s', d)``
 (``d = γ``, or 0 if the episode terminated) taken by *any* behaviour — random
@@ -58,12 +58,12 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from . import checkpoint
+from .core import checkpoint
 from .learners import EpsilonGreedy, greedy
 from .models import OptionModels, smdp_value_iteration
 from .option import Option, TabularOption
 from .smdp import OptionLearner
-from .transition import Transition
+from .core.transition import Transition
 
 __all__ = [
     "StepSize",

@@ -42,13 +42,13 @@ from worlds import geometry
 from worlds.kitchen import obs_layout
 from worlds.kitchen_tasks import DIFFICULTIES, REGIONS, SHELF, KitchenOrderEnv, KitchenTask, draw_targets
 
-from . import checkpoint
+from .core import checkpoint
 from .env import OptionsEnv
 from .kitchen import BlockSkill, BlockStatus, HeldBlock, KitchenView, kitchen_options
 from .option import Option
-from .protocol import check_mask
+from .core.protocol import check_mask
 from .smdp import OptionLearner
-from .transition import Transition
+from .core.transition import Transition
 
 __all__ = ["TaskView", "StackedSkill", "PlacedStatus", "OrderStatus", "encode_order_state", "decode_order_state",
            "order_world", "order_options", "order_high_level_env", "dish_option", "rank_policy", "order_plan", "plan_policy",

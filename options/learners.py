@@ -1,7 +1,7 @@
 """Tabular action-value learners over actions or options, and selection rules.
 
 One update serves primitive steps and options because the transition carries
-its own discount (:mod:`options.transition`):
+its own discount (:mod:`options.core.transition`):
 
 * Q-learning / SMDP Q-learning (Bradtke & Duff 1995; Sutton, Precup & Singh 1999)::
 
@@ -16,7 +16,7 @@ its own discount (:mod:`options.transition`):
 options that may start in ``s'``.  Greedy ties are broken uniformly at random
 by the learner's generator, so a run is a function of its seed alone.
 
-The learners speak the protocol of :mod:`options.protocol` and learn on an
+The learners speak the protocol of :mod:`options.core.protocol` and learn on an
 :class:`options.env.OptionsEnv` through the one decision loop of :mod:`options.smdp`;
 on primitive actions, wrap the world with one-step options
 (:meth:`options.option.Option.primitive`).  ``update`` is also public, for
@@ -31,10 +31,10 @@ from typing import Any
 
 import numpy as np
 
-from . import checkpoint
-from .protocol import check_mask
+from .core import checkpoint
+from .core.protocol import check_mask
 from .smdp import OptionLearner
-from .transition import Transition
+from .core.transition import Transition
 
 __all__ = ["EpsilonGreedy", "Softmax", "greedy", "TabularConfig", "QLearning", "SARSA", "LinearConfig",
            "LinearQLearning"]

@@ -46,7 +46,7 @@ import numpy as np
 
 from worlds.layout import Cell, Layout
 
-from . import checkpoint
+from .core import checkpoint
 
 Position = tuple[int, int] | Callable[[Any], Sequence[float]]
 
@@ -292,7 +292,7 @@ class LogisticRegion(Region):
         return float(np.mean(pred == np.asarray(labels, dtype=bool)))
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Weights, bias, threshold and name (:mod:`options.checkpoint`); the feature function is code."""
+        """Weights, bias, threshold and name (:mod:`options.core.checkpoint`); the feature function is code."""
         return checkpoint.save(path, self.kind, self.version, {"name": self.name, "bias": self.bias,
                                                                "threshold": self.threshold},
                                {"weights": self.weights})

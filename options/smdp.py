@@ -13,7 +13,7 @@ of one episode is, for every learner alike::
     until done
 
 :func:`run_decisions` is that loop; :class:`OptionLearner` builds ``learn`` on it
-(the :mod:`options.protocol` verbs) and :func:`evaluate` runs it without learning.
+(the :mod:`options.core.protocol` verbs) and :func:`evaluate` runs it without learning.
 Learners differ only in ``choose`` and ``observe`` — Q-learning updates then chooses,
 SARSA chooses then updates, REINFORCE keeps the episode and updates at its end,
 intra-option Q-learning updates every option consistent with each step of ``trace``.
@@ -28,9 +28,9 @@ from typing import Any
 import numpy as np
 
 from .env import OptionsEnv
-from .option import check_count
-from .protocol import Budget, Callback, Learner, episode_stats
-from .transition import Transition
+from .core.checks import check_count
+from .core.protocol import Budget, Callback, Learner, episode_stats
+from .core.transition import Transition
 
 __all__ = ["OptionLearner", "run_decisions", "evaluate", "check_options_env"]
 
@@ -122,7 +122,7 @@ class OptionLearner(Learner):
 
     def learn(self, env: OptionsEnv, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> OptionLearner:
-        """Learn on ``env`` until the budget is spent or ``callback`` returns ``False`` (:mod:`options.protocol`)."""
+        """Learn on ``env`` until the budget is spent or ``callback`` returns ``False`` (:mod:`options.core.protocol`)."""
         env = check_options_env(env, self.n_options, type(self).__name__)
         self.check_env(env)
         budget = Budget(total_steps, total_episodes)

@@ -13,7 +13,7 @@ black-box search::
 ``options`` never imports ``skills``: any object with ``act`` (and optionally
 ``reset``) can be an option's policy.  :class:`Skill` is the base class that
 supplies parameter scaling and versioned save/load through
-:mod:`options.checkpoint`; subclasses declare ``kind``/``version`` and
+:mod:`options.core.checkpoint`; subclasses declare ``kind``/``version`` and
 implement ``get_params``/``set_params``, ``config`` and ``from_config``.
 """
 
@@ -25,7 +25,7 @@ from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from options import checkpoint
+from options.core import checkpoint
 
 
 @runtime_checkable
@@ -88,7 +88,7 @@ class Skill:
         self.set_params(checkpoint.table(arrays, "params"))
 
     def save(self, path: str | os.PathLike) -> Path:
-        """Save config and parameters (see :mod:`options.checkpoint`)."""
+        """Save config and parameters (see :mod:`options.core.checkpoint`)."""
         return checkpoint.save(path, self.kind, self.version, self.config(), self.state_arrays())
 
     @classmethod

@@ -2,10 +2,10 @@
 
 * :class:`TorchCritic` — ``V(s)`` = an MLP trained by semi-gradient TD(0):
   loss ``(r + d·V(s') − V(s))²/2`` with the target held fixed (``d = γ``, 0 at
-  termination; see :class:`options.transition.Transition`).
+  termination; see :class:`options.core.transition.Transition`).
 * :func:`estimator_state` / :func:`estimator_from_state` — a baseline or critic as
   ``(config, arrays)`` inside a learner's checkpoint: a :class:`TorchCritic` (network
-  and Adam state), an :mod:`options.values` estimator (its own checkpoint, embedded:
+  and Adam state), an :mod:`options.core.values` estimator (its own checkpoint, embedded:
   kind, config and arrays), or any other object with ``value``/``update``, which is
   code and must be passed again to ``load``.
 """
@@ -20,10 +20,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from options import checkpoint
-from options.protocol import load_optimizer_state, optimizer_state
-from options.transition import Transition
-from options.values import Estimator, load_estimator
+from options.core import checkpoint
+from options.core.protocol import load_optimizer_state, optimizer_state
+from options.core.transition import Transition
+from options.core.values import Estimator, load_estimator
 
 from .policies import mlp
 
@@ -103,7 +103,7 @@ def estimator_from_state(config: dict[str, Any] | None, arrays: dict[str, np.nda
     """Inverse of :func:`estimator_state`; ``given`` (code passed to ``load``) replaces the saved estimator.
 
     An estimator saved as code (``type == "code"``) needs ``given``; a ``Linear``
-    :mod:`options.values` estimator needs its ``features`` again.
+    :mod:`options.core.values` estimator needs its ``features`` again.
     """
     if given is not None:
         return given

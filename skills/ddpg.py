@@ -32,7 +32,7 @@ Defaults are the rl-baselines3-zoo hyper-parameters for DDPG on ``Pendulum-v1``
 nets 400-300; batch 256, stable-baselines3's default) except ``learning_starts`` = 1000
 (the zoo's 10 000 assumes its 20 000-step budget).
 
-Protocol (:mod:`options.protocol`): ``learn`` spends exactly ``total_steps`` steps (the
+Protocol (:mod:`options.core.protocol`): ``learn`` spends exactly ``total_steps`` steps (the
 episode in which it runs out is cut, ``truncated``) or ``total_episodes`` episodes; each
 call starts a fresh episode, the first of the learner's life with ``reset(seed=seed)``.
 Per-episode statistics: ``steps`` = ``decisions``, ``return`` = ``Σ_t γ^t r_t``,
@@ -56,9 +56,10 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from options import checkpoint
-from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_natural, check_positive,
-                              env_observation_ndim, episode_stats, load_optimizer_state, optimizer_state)
+from options.core import checkpoint
+from options.core.protocol import (Budget, Callback, Learner, env_observation_ndim, episode_stats, load_optimizer_state,
+                                   optimizer_state)
+from options.core.checks import check_count, check_gamma, check_natural, check_positive
 
 from .policies import mlp
 

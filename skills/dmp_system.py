@@ -109,8 +109,8 @@ MAX_LOAD_STEPS = 10**6
 
 def check_load_config(config: Any) -> None:
     """Refuse a stored DMP config whose sizes or implied grid (``duration/dt × n_basis × n_dims``) exceed the
-    load limits, before anything is built (:class:`~options.checkpoint.CheckpointError`)."""
-    from options import checkpoint
+    load limits, before anything is built (:class:`~options.core.checkpoint.CheckpointError`)."""
+    from options.core import checkpoint
 
     if not isinstance(config, dict):
         raise checkpoint.CheckpointError("a DMP config must be an object")

@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from options.protocol import check_count, check_positive
+from options.core.checks import check_count, check_positive
 
 
 def _real_array(value: Any, name: str) -> np.ndarray:

@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.protocol import check_count, check_positive
+from options.core.checks import check_count, check_positive
 
 from .base import Skill
 from .lqr import MPC, MPCConfig, QuadraticCost

@@ -1,6 +1,6 @@
 """Policy gradients in torch: REINFORCE (± baseline), one-step actor-critic, PPO with GAE.
 
-Every learner here is an :class:`options.protocol.Learner` and speaks its verbs::
+Every learner here is an :class:`options.core.protocol.Learner` and speaks its verbs::
 
     learner = Reinforce(env, MLPPolicy(4, 2), seed=0)     # env: for the spaces
     learner.learn(env, total_steps=None, total_episodes=None, callback=None, progress_bar=False) -> learner
@@ -10,14 +10,14 @@ Every learner here is an :class:`options.protocol.Learner` and speaks its verbs:
 
 The policy is any :class:`skills.policies.TorchPolicy` (softmax over features, MLP,
 Gaussian); ``mask`` (``bool[n]``) is accepted by the categorical ones only.
-Experience is recorded as :class:`options.transition.Transition` (``d = γ``, 0 at
-termination) and returns come from the shared :func:`options.values.discounted_returns`.
+Experience is recorded as :class:`options.core.transition.Transition` (``d = γ``, 0 at
+termination) and returns come from the shared :func:`options.core.values.discounted_returns`.
 
 * :class:`Reinforce` — per batch of ``episodes_per_update`` episodes
   ``∇J ≈ (1/E) Σ_episodes Σ_t ∇log π(a_t|s_t)·(G_t − b(s_t))`` with ``G_t = Σ_k γ^k r_{t+k}``
   (the γ^t factor of the exact gradient is dropped, as is usual); ``baseline`` is
   any value estimator with ``value(obs)`` and ``update(transition)`` — the shared
-  :mod:`options.values` estimators (e.g. ``MonteCarlo(Linear(features, n), alpha=0.01)``)
+  :mod:`options.core.values` estimators (e.g. ``MonteCarlo(Linear(features, n), alpha=0.01)``)
   or :class:`TorchCritic`.  Without a baseline ``b = 0``.  A batch cut short by the
   end of ``learn`` (budget or callback) is updated on as it is.  Options
   (:class:`ReinforceConfig`): normalised advantages, the value a truncated return ends
@@ -33,19 +33,19 @@ termination) and returns come from the shared :func:`options.values.discounted_r
   runs on that shorter batch, so no half-episode is carried into the next call.
 
 ``learn`` spends ``total_steps`` steps or ``total_episodes`` episodes, whichever
-comes first (:class:`options.protocol.Budget`); the step budget is exact: the episode
+comes first (:class:`options.core.protocol.Budget`); the step budget is exact: the episode
 in which it runs out is cut there (``truncated``, and a truncated step still
 bootstraps through ``d = γ``).  Each call starts a fresh episode; the world is reset
 with ``reset(seed=seed)`` on the learner's first episode and ``reset(seed=None)``
-after.  Each episode's statistics (:func:`options.protocol.episode_stats`: ``steps`` =
+after.  Each episode's statistics (:func:`options.core.protocol.episode_stats`: ``steps`` =
 ``decisions``, ``return`` = ``Σ_t γ^t r_t``, ``success`` = terminated, ``truncated``, and
 the extra ``reward_sum`` = ``Σ_t r_t``, the undiscounted return) accumulate in
 ``learner.episode_stats``; ``callback(stats)`` returning ``False`` (only ``False``)
 stops ``learn`` after that episode, whose experience has been learned from.
 
-``save`` writes the :mod:`options.checkpoint` format (never pickle): the config, the
+``save`` writes the :mod:`options.core.checkpoint` format (never pickle): the config, the
 policy's ``state_dict`` and sampler state, the Adam/SGD state, the critic or baseline
-(:class:`TorchCritic`: network and Adam state; an :mod:`options.values` estimator: its
+(:class:`TorchCritic`: network and Adam state; an :mod:`options.core.values` estimator: its
 own checkpoint, embedded), and through the protocol base the learner's generator (PPO's
 minibatch order), counters and statistics — a loaded learner predicts and continues
 learning identically.  ``load`` takes ``env=``, ``features=`` for a ``Linear``
@@ -63,10 +63,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.protocol import (Budget, Callback, Learner, env_observation_ndim, episode_stats, load_optimizer_state,
+from options.core.protocol import (Budget, Callback, Learner, env_observation_ndim, episode_stats, load_optimizer_state,
                               optimizer_state)
-from options.transition import Transition
-from options.values import discounted_returns
+from options.core.transition import Transition
+from options.core.values import discounted_returns
 
 from .critics import TorchCritic, estimator_from_state, estimator_state
 from .policies import GaussianPolicy, MLPPolicy, SoftmaxPolicy, TorchPolicy
@@ -266,7 +266,7 @@ class Reinforce(_PolicyGradient):
                                    None if max_grad_norm is None else float(max_grad_norm), float(lr_decay),
                                    truncation_value)
         if baseline is not None and not (hasattr(baseline, "value") and hasattr(baseline, "update")):
-            raise ValueError("baseline must offer value(obs) and update(transition) (an options.values estimator)")
+            raise ValueError("baseline must offer value(obs) and update(transition) (an options.core.values estimator)")
         if truncation_value == "baseline" and baseline is None:
             raise ValueError("truncation_value='baseline' needs a baseline (its value ends a truncated return)")
         self.baseline = baseline
@@ -356,7 +356,7 @@ class ActorCritic(_PolicyGradient):
             critic = TorchCritic(int(np.prod(env.observation_space.shape)), seed=seed)
         if not (hasattr(critic, "value") and hasattr(critic, "update")):
             raise ValueError("critic must offer value(obs) and update(transition) (a TorchCritic or "
-                             "an options.values estimator)")
+                             "an options.core.values estimator)")
         self.critic = critic
         self.optimizer = _make_optimizer(policy.parameters(), optimizer, self.cfg.lr)
 

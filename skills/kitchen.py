@@ -36,7 +36,7 @@ its half diagonal, the skills and their flat parameters (searched by ES,
   with ``c`` the contact point behind the block along ``n̂`` and
   ``α = max(0, cos∠(b − p, n̂))³``: it pushes only from behind, else slides to ``c`` first.
 
-Every skill saves and loads through :mod:`options.checkpoint` (:meth:`Skill.save`);
+Every skill saves and loads through :mod:`options.core.checkpoint` (:meth:`Skill.save`);
 :func:`load_skill` loads any of them by the file's kind.  :data:`SKILL_SETS` names the
 skills of each mode (``grip``: approach, grasp, carry, place; ``push``: approach, push);
 :func:`make_skill` builds one for a given kitchen and :func:`load_skills` a mode's set with
@@ -345,7 +345,7 @@ class KitchenSkill(Skill):
     @classmethod
     def from_config(cls, config: dict[str, Any]) -> KitchenSkill:
         """A skill from a stored config; the layout's size is checked before its router is built."""
-        from options import checkpoint
+        from options.core import checkpoint
 
         if not isinstance(config, dict):
             raise checkpoint.CheckpointError("a kitchen skill config must be an object")
@@ -533,7 +533,7 @@ SKILL_CLASSES: dict[str, type[KitchenSkill]] = {
 
 def load_skill(path) -> KitchenSkill:
     """Load any kitchen skill saved by :meth:`Skill.save` (the file's kind picks the class)."""
-    from options import checkpoint
+    from options.core import checkpoint
 
     meta = checkpoint.load(path)[0]
     cls = SKILL_CLASSES.get(meta.get("kind"))

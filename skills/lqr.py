@@ -55,7 +55,7 @@ from typing import Any
 
 import numpy as np
 
-from options.protocol import check_count, check_positive
+from options.core.checks import check_count, check_positive
 
 
 def _matrix(value: Any, name: str, shape: tuple[int, ...]) -> np.ndarray:

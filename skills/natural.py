@@ -36,7 +36,7 @@ solution ``F⁺∇J`` and ``ridge = λ > 0`` solves ``(F + λI)x = ∇J`` (:func
   and the returns each carry ``γ^t``), which differs from ``F⁻¹∇J`` unless the
   compatible approximation of the advantage is exact.
 
-Both are :class:`options.protocol.Learner` s: ``learn`` samples episodes with the
+Both are :class:`options.core.protocol.Learner` s: ``learn`` samples episodes with the
 policy's generator and updates every ``episodes_per_update`` of them (a batch cut short
 by the budget or the callback is updated on as it is); ``predict(observation, action_masks=mask)`` is the
 policy's mode or a sample; the statistics are those of :mod:`skills.gradients`
@@ -56,9 +56,9 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
-from options.protocol import (Budget, Callback, Learner, check_count, check_gamma, check_positive, env_observation_ndim,
-                              episode_stats)
-from options.values import discounted_returns
+from options.core.protocol import Budget, Callback, Learner, env_observation_ndim, episode_stats
+from options.core.checks import check_count, check_gamma, check_positive
+from options.core.values import discounted_returns
 
 from .gradients import POLICIES
 from .policies import TorchPolicy

@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.protocol import check_mask
+from options.core.protocol import check_mask
 
 from .base import Skill
 

@@ -63,8 +63,8 @@ import numpy as np
 from scipy.optimize import minimize
 from sklearn.mixture import GaussianMixture
 
-from options import checkpoint
-from options.protocol import check_count, check_natural, check_positive
+from options.core import checkpoint
+from options.core.checks import check_count, check_natural, check_positive
 
 from .base import Skill
 

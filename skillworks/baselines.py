@@ -32,7 +32,7 @@ from collections.abc import Callable, Sequence
 import gymnasium as gym
 import numpy as np
 
-from options.option import check_count, check_natural
+from options.core.checks import check_count, check_natural
 from skillworks.processes import pool_map
 
 __all__ = ["ALGOS", "COUNTS", "BudgetReport", "flat_budget", "flat_seeds", "flat_success", "greedy_evaluation",

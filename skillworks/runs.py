@@ -4,7 +4,7 @@ A run folder holds::
 
     config.json      the configuration (written once; a folder is never reused for another config)
     metrics.csv      one row per ``log(...)`` call, appended and fsync'd row by row
-    checkpoints/     checkpoints (``options.checkpoint`` format)
+    checkpoints/     checkpoints (``options.core.checkpoint`` format)
     plots/           PNG figures
     events.out.tfevents.*   TensorBoard scalars of the logged rows, when ``tensorboard`` is installed
     log.txt          notes about the run (e.g. that TensorBoard could not be written)

@@ -1,8 +1,8 @@
 """The layout: who imports whom, module sizes, the scripts of examples/, and what the wheel holds.
 
 Rules (docs/architecture.md): ``worlds`` imports none of ours; ``options`` may import
-``worlds``; ``skills`` imports only ``options.values``, ``options.transition``,
-``options.checkpoint`` and ``options.protocol`` of options; ``options`` never imports
+``worlds``; the kernel ``options.core`` imports nothing of ours but itself (and may import
+``worlds``); ``skills`` imports only the kernel of options; ``options`` never imports
 ``skills``; ``skillworks`` (the application) imports all three; nothing imports
 ``examples`` (short scripts, not installed).  Imports inside functions count too.
 """
@@ -23,7 +23,8 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("worlds", "options", "skills", "skillworks")
 OURS = set(PACKAGES) | {"examples"}
-SKILLS_MAY_USE = {"options.values", "options.transition", "options.checkpoint", "options.protocol"}
+KERNEL = "options.core"
+"""What ``skills`` may import of ``options``, and what imports nothing of ours but itself (and ``worlds``)."""
 LINE_LIMIT = 600
 
 
@@ -64,20 +65,24 @@ def imports_of(path: Path, source: str | None = None) -> set[str]:
 
 def violations(path: Path, source: str | None = None) -> list[str]:
     """The imports of ``path`` that break the rules, each with the rule."""
-    top = _name(path).split(".")[0]
+    here = _name(path)
+    top = here.split(".")[0]
+    in_kernel = here == KERNEL or here.startswith(KERNEL + ".")
     bad = []
     for module in sorted(imports_of(path, source)):
         other = module.split(".")[0]
         if other == "examples":
             bad.append(f"{module} (nothing imports examples)")
+        elif in_kernel and other != "worlds" and not (module == KERNEL or module.startswith(KERNEL + ".")):
+            bad.append(f"{module} (the kernel imports only itself and worlds)")
         elif other == top:
             continue
         elif top == "worlds":
             bad.append(f"{module} (worlds imports none of ours)")
         elif top == "options" and other != "worlds":
             bad.append(f"{module} (options imports only worlds)")
-        elif top == "skills" and other == "options" and module not in SKILLS_MAY_USE:
-            bad.append(f"{module} (skills uses only {sorted(SKILLS_MAY_USE)} of options)")
+        elif top == "skills" and other == "options" and not module.startswith(KERNEL + "."):
+            bad.append(f"{module} (skills uses only the kernel, {KERNEL}, of options)")
         elif top == "skills" and other not in ("options", "worlds"):
             bad.append(f"{module} (skills imports options and worlds only)")
     return bad
@@ -89,17 +94,19 @@ def test_imports_follow_the_rules(path):
 
 
 def test_the_rules_see_every_kind_of_import():
-    assert {"options.checkpoint", "skills.trained", "skills.base", "worlds.kitchen"} <= imports_of(
+    assert {"options.core.checkpoint", "skills.trained", "skills.base", "worlds.kitchen"} <= imports_of(
         ROOT / "skills" / "kitchen.py")                        # lazy, relative and absolute imports
     probe = ROOT / "skills" / "probe.py"
-    source = ("from options.option import Option\nfrom options import checkpoint\nfrom . import trained\n"
+    source = ("from options.option import Option\nfrom options.core import checkpoint\nfrom . import trained\n"
               "def f():\n    import examples.hallway\n    from skillworks.runs import RunFolder\n")
     assert violations(probe, source) == [
         "examples.hallway (nothing imports examples)",
-        f"options.option (skills uses only {sorted(SKILLS_MAY_USE)} of options)",
+        f"options.option (skills uses only the kernel, {KERNEL}, of options)",
         "skillworks.runs (skills imports options and worlds only)"]
-    assert violations(ROOT / "worlds" / "probe.py", "from ..options import values\n") == [
-        "options.values (worlds imports none of ours)"]
+    assert violations(ROOT / "worlds" / "probe.py", "from ..options.core import values\n") == [
+        "options.core.values (worlds imports none of ours)"]
+    assert violations(ROOT / "options" / "core" / "probe.py", "from ..option import Option\nfrom . import checks\n") == [
+        "options.option (the kernel imports only itself and worlds)"]
     assert violations(ROOT / "options" / "probe.py", "import skills.dmp\nimport worlds.grid\n") == [
         "skills.dmp (options imports only worlds)"]
 

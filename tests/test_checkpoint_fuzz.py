@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from options import checkpoint
-from options.checkpoint import CheckpointError
+from options.core import checkpoint
+from options.core.checkpoint import CheckpointError
 from options.learners import QLearning
-from options.representations import Tabular
-from options.values import TD0, load_estimator
+from options.core.representations import Tabular
+from options.core.values import TD0, load_estimator
 from skills.dmp import DMP
 from skills.policies import MLPPolicy
 

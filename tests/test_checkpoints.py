@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from options import checkpoint
-from options.checkpoint import CheckpointError
+from options.core import checkpoint
+from options.core.checkpoint import CheckpointError
 
 
 class _Payload:
@@ -189,8 +189,8 @@ def test_tabular_option_critic_acts_identically_after_load(tmp_path):
 
 @pytest.mark.parametrize("name", ["mc", "td0", "nstep", "tdlambda", "linear_td0"])
 def test_estimators_value_identically_after_load(tmp_path, name):
-    from options import values as V
-    from options.transition import Transition
+    from options.core import values as V
+    from options.core.transition import Transition
 
     features = lambda s: np.eye(6)[int(s)] * 0.5 + 0.1   # noqa: E731
     make = {
@@ -344,7 +344,7 @@ def test_linear_q_learning_acts_identically_after_load(tmp_path):
 @pytest.mark.parametrize("with_baseline", [False, True])
 def test_option_policy_gradient_acts_identically_after_load(tmp_path, with_baseline):
     from options.gradient import OptionPolicyGradient
-    from options.values import TD0, Tabular
+    from options.core.values import TD0, Tabular
 
     baseline = TD0(Tabular(20), alpha=0.1) if with_baseline else None
     learner = OptionPolicyGradient(6, n_states=20, baseline=baseline, seed=4)

@@ -189,6 +189,7 @@ def fake_checkout(tmp_path, monkeypatch):
     """A folder with benchmarks/ (a source checkout) as the current directory; the package's own checkout hidden."""
     folder = tmp_path / "checkout" / "benchmarks"
     folder.mkdir(parents=True)
+    (folder / "__init__.py").write_text("")                            # a package, as the checkout's own
     (folder / "bench_alpha.py").write_text(
         '"""Alpha: what it measures."""\nimport json\nprint("alpha report")\n'
         'print(json.dumps({"figure": "alpha", "value": 1, "unit": "s", "peer": None, "peer_value": None, "ratio": None}))\n')

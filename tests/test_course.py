@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import torch
 
-from options.transition import Transition
+from options.core.transition import Transition
 from skillworks.experiments import course
 from skills.gradients import Reinforce
 from skills.policies import MLPPolicy

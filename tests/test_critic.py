@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import torch
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from options.critic import (
     ModelSampler, OptionCriticConfig, TabularOptionCritic, TorchOptionCritic, WorldError, boltzmann,
     exact_objective, exact_option_values, mean_floor, policy_gradient_theorem, sigmoid,

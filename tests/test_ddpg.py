@@ -11,7 +11,7 @@ import pytest
 import torch
 from torch import nn
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from skills.ddpg import DDPG, DDPGConfig, ReplayBuffer, soft_update
 from worlds.pendulum import PendulumEnv
 

@@ -13,7 +13,7 @@ from options.discovery import (
 from options.graph import discover_options
 from options.models import TabularMDP, expected_steps, primitive_options
 from options.option import TabularOption
-from options.transition import Transition
+from options.core.transition import Transition
 from worlds.grid import slip_model, successor_table
 from worlds.layout import Layout
 from worlds.layout_gen import random_layout

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from options.checkpoint import CheckpointError, save
+from options.core.checkpoint import CheckpointError, save
 from skills.dmp import DMP, DMPError, ObstacleAvoidance, PointMass
 
 ANCHOR_RMS = 3.1e-2  # the best peer (pydmps) on the benchmark task

@@ -4,13 +4,13 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient, SoftmaxOptionPolicy, policy_values
 from options.hallway import hallway_options
 from options.models import TabularMDP, option_models, primitive_options, smdp_value_iteration
-from options.transition import Transition
-from options.values import TD0, Linear, MonteCarlo, Tabular, discounted_returns
+from options.core.transition import Transition
+from options.core.values import TD0, Linear, MonteCarlo, Tabular, discounted_returns
 from worlds.grid import GridWorld
 from worlds.layout import Layout
 

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 import torch
 
-from options.checkpoint import CheckpointError
-from options.transition import Transition
-from options.values import TD0, Linear, MonteCarlo, Tabular
+from options.core.checkpoint import CheckpointError
+from options.core.transition import Transition
+from options.core.values import TD0, Linear, MonteCarlo, Tabular
 from skills.gradients import PPO, ActorCritic, Reinforce, TorchCritic
 from skills.policies import GaussianPolicy, MLPPolicy
 
@@ -169,7 +169,7 @@ def test_a_baseline_that_is_code_must_be_passed_again(tmp_path):
 
 
 def test_checkpoints_keep_their_kinds_at_version_2(tmp_path):
-    from options import checkpoint
+    from options.core import checkpoint
     for cls, kind in ((Reinforce, "pg.reinforce"), (ActorCritic, "pg.actor_critic"), (PPO, "pg.ppo")):
         _, learner = cartpole_learner(cls)
         meta, _ = checkpoint.load(learner.save(tmp_path / kind))

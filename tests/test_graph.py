@@ -15,7 +15,7 @@ from options.graph import (
 )
 from options.models import TabularMDP, iterations_to_accuracy, option_models, primitive_options, smdp_value_iteration
 from options.option import Option
-from options.transition import Transition
+from options.core.transition import Transition
 from worlds.layout import MOVES, Layout
 from worlds.layouts import FOUR_ROOMS
 

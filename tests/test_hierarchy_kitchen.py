@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from options import checkpoint
+from options.core import checkpoint
 from options.execution import run_option
 from options.kitchen import (TIME_LIMITS, BlockStatus, HeldBlock, KitchenView, clear_counter, kitchen_options,
                              kitchen_world)

@@ -20,7 +20,7 @@ from options.execution import check_gamma, run_option
 from options.gradient import OptionPolicyGradient, SoftmaxOptionPolicy
 from options.intra import IntraOptionQLearning
 from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, greedy
-from options.protocol import check_mask
+from options.core.protocol import check_mask
 from options.option import Option
 from worlds import Layout, LayoutError
 from worlds.grid import BatchedGridWorld, GridWorld

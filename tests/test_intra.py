@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
 from options.execution import run_option
 from options.hallway import hallway_options
 from options.intra import IntraOptionModelLearner, IntraOptionQLearning, SMDPModelLearner, StepSize
 from options.models import TabularMDP, option_models, primitive_options, smdp_value_iteration
 from options.option import Option, TabularOption
-from options.transition import Transition
+from options.core.transition import Transition
 from worlds.grid import GridWorld
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
@@ -294,7 +294,7 @@ def test_same_numbers_in_a_new_process_with_any_pythonhashseed():
     import sys
     from pathlib import Path
     code = ("from options.intra import IntraOptionQLearning; from options.hallway import hallway_options;"
-            "from options.gradient import OptionPolicyGradient; from options.values import MonteCarlo, Tabular;"
+            "from options.gradient import OptionPolicyGradient; from options.core.values import MonteCarlo, Tabular;"
             "from worlds.grid import GridWorld; from worlds.layouts import FOUR_ROOMS;"
             "o = hallway_options(FOUR_ROOMS); env = GridWorld(start=None);"
             "l = IntraOptionQLearning(o, 4, alpha=0.3, seed=4).learn_from_behaviour(env, 5000, 0.9, seed=4);"

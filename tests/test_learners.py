@@ -5,13 +5,13 @@ import numpy as np
 import pytest
 
 import worlds  # noqa: F401  (registers the worlds)
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
 from options.hallway import hallway_options
 from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, greedy
 from options.models import option_models, primitive_options, smdp_value_iteration, value_iteration
 from options.option import Option, TabularOption
-from options.transition import Transition
+from options.core.transition import Transition
 from worlds.grid import GridWorld
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS

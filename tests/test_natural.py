@@ -17,7 +17,7 @@ import pytest
 import torch
 from gymnasium import spaces
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from skills.natural import (EpisodicNAC, Episode, NaturalPolicyGradient, enac_direction, fisher_matrix,
                             natural_direction, npg_direction, score_functions)
 from skills.policies import GaussianPolicy, MLPPolicy, SoftmaxPolicy

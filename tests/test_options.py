@@ -182,14 +182,14 @@ def test_initiation_mask_and_tabular_validation():
 
 @pytest.mark.parametrize("bad", [0, -1.0, float("nan"), float("inf"), True, np.bool_(True), "1", None])
 def test_check_positive_refuses_what_is_not_a_finite_positive_real(bad):
-    from options.option import check_positive
+    from options.core.checks import check_positive
 
     with pytest.raises(ValueError, match=r"^lr must be a finite number > 0, got "):
         check_positive(bad, "lr")
 
 
 def test_check_positive_returns_a_float_and_admits_zero_only_when_asked():
-    from options.option import check_positive
+    from options.core.checks import check_positive
 
     assert check_positive(np.float32(0.5), "lr") == 0.5 and type(check_positive(3, "lr")) is float
     assert check_positive(0, "penalty", allow_zero=True) == 0.0
@@ -199,14 +199,14 @@ def test_check_positive_returns_a_float_and_admits_zero_only_when_asked():
 
 @pytest.mark.parametrize("bad", [-1, 3.0, True, np.bool_(False), "3", float("nan"), None])
 def test_check_natural_refuses_what_is_not_a_non_negative_integer(bad):
-    from options.option import check_natural
+    from options.core.checks import check_natural
 
     with pytest.raises(ValueError, match=r"^seed must be a non-negative integer, got "):
         check_natural(bad, "seed")
 
 
 def test_check_natural_returns_an_int_and_none_only_when_optional():
-    from options.option import check_natural
+    from options.core.checks import check_natural
 
     assert check_natural(0, "seed") == 0 and type(check_natural(np.int64(7), "seed")) is int
     assert check_natural(None, "seed", optional=True) is None

@@ -8,15 +8,15 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 from options.abstraction import OneHot, RBFFeatures, RoomAbstraction
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
 from options.execution import RunawayOptionError
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.option import InitiationError, Option
 from options.gradient import OptionPolicyGradient
-from options.representations import Tabular
+from options.core.representations import Tabular
 from options.smdp import evaluate, run_decisions
-from options.values import TD0, MonteCarlo
+from options.core.values import TD0, MonteCarlo
 from options.regions import hallway_regions, predicate
 from worlds.layouts import FOUR_ROOMS as L
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from skills.policies import (GaussianPolicy, LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy,
                              StableLinearPolicy, particle_structured, particle_unstructured)
 

@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from options.checkpoint import CheckpointError
+from options.core.checkpoint import CheckpointError
 from options.critic import TabularOptionCritic, TorchOptionCritic
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
@@ -24,8 +24,8 @@ from options.intra import IntraOptionQLearning
 from options.kitchen_tasks import RankPosterior, order_model_env
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.models import primitive_options
-from options.protocol import STATS_KEYS, Budget, registered
-from options.values import MonteCarlo, Tabular
+from options.core.protocol import STATS_KEYS, Budget, registered
+from options.core.values import MonteCarlo, Tabular
 from skills.ddpg import DDPG
 from skills.gradients import PPO, ActorCritic, Reinforce
 from skills.natural import EpisodicNAC, NaturalPolicyGradient

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from options import checkpoint
+from options.core import checkpoint
 from options.hallway import hallway_options
 from options.option import InitiationError, Option
 from options.regions import (

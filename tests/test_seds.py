@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.linalg import expm
 
-from options import checkpoint
+from options.core import checkpoint
 from options.option import Option
 from skills.hallway import demonstration
 from skills.seds import SEDS

@@ -11,9 +11,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from options import checkpoint
-from options.transition import Transition
-from options.values import (
+from options.core import checkpoint
+from options.core.transition import Transition
+from options.core.values import (
     TD0,
     Linear,
     MonteCarlo,
@@ -503,7 +503,7 @@ def test_bad_linear_observations_raise():
 
 def test_results_do_not_depend_on_pythonhashseed():
     code = ("from tests.test_values import walk_episodes, feed, CHAIN19; "
-            "from options.values import TDLambda, MonteCarlo, Tabular; "
+            "from options.core.values import TDLambda, MonteCarlo, Tabular; "
             "a = TDLambda(Tabular(21), lam=0.5, alpha=0.1); b = MonteCarlo(Tabular(21)); "
             "eps = walk_episodes(**CHAIN19, n_episodes=20, seed=9); feed(a, eps); feed(b, eps); "
             "print((a.values().tobytes() + b.values().tobytes()).hex())")

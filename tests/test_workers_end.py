@@ -139,6 +139,7 @@ def test_popen_child_ends_when_its_parent_is_killed():
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGKILL], ids=["SIGTERM", "SIGKILL"])
 def test_bench_script_ends_with_skillworks_bench(tmp_path, sig):
     (tmp_path / "benchmarks").mkdir()
+    (tmp_path / "benchmarks" / "__init__.py").write_text("")          # a package, as the checkout's own
     (tmp_path / "benchmarks" / "bench_slow.py").write_text(
         '"""A benchmark that never ends."""\nimport os, time\n'
         'open("started", "w").write(str(os.getpid()))\ntime.sleep(600)\n')

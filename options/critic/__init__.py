@@ -8,7 +8,7 @@
   paper on an exact model of the world);
 * :mod:`options.critic.neural` — :class:`TorchOptionCritic` (the same losses on an MLP).
 
-Both learners speak the protocol of :mod:`options.protocol`.
+Both learners speak the protocol of :mod:`options.core.protocol`.
 """
 
 from .neural import TorchOptionCritic, TorchOptionCriticConfig

@@ -5,7 +5,7 @@ Both configurations share ``n_options ≥ 1``, ``max_steps ≥ 1``, ``γ ∈ [0,
 ``ξ`` and a finite deliberation cost ``η ≥ 0`` (:func:`check_deliberation_cost`, also
 used by :mod:`options.critic.theory`); both learners take the running option
 (``state``).  Their action masks go through the one mask check,
-:func:`options.protocol.check_mask`.
+:func:`options.core.protocol.check_mask`.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import math
 import numbers
 from typing import Any
 
-from ..option import check_count
+from ..core.checks import check_count
 
 __all__ = ["check_shared", "check_option", "check_deliberation_cost"]
 

@@ -6,7 +6,7 @@ with a small MLP: features ``φ(s) = MLP(s)``, heads ``Q_Ω(s, ·) ∈ R^m``,
 ``π(a|s, ω) = softmax(ℓ(s)[ω] / T)_a`` (masked as in :func:`~options.critic.theory.boltzmann`).
 ``Q_U(s, ω, a)`` is estimated by the one-step target ``g`` itself (its
 expectation given ``s, ω, a``).  Online, one Adam update per primitive step
-``s, ω, a → r, s′`` (an :class:`options.transition.Transition` with discount
+``s, ω, a → r, s′`` (an :class:`options.core.transition.Transition` with discount
 ``d = γ``, or 0 when the episode terminated), on the losses (``sg`` = stop-gradient)::
 
     g      = r + d · sg[(1 − β(s′, ω)) Q_Ω(s′, ω) + β(s′, ω) (max_ω′ Q_Ω(s′, ω′) − η)]
@@ -43,10 +43,10 @@ import numpy as np
 import torch
 from torch import nn
 
-from .. import checkpoint
-from ..protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
-from ..transition import Transition
-from ..protocol import check_mask, env_observation_ndim
+from ..core import checkpoint
+from ..core.protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
+from ..core.transition import Transition
+from ..core.protocol import check_mask, env_observation_ndim
 from .checks import check_option, check_shared
 from .theory import boltzmann
 
@@ -232,7 +232,7 @@ class TorchOptionCritic(Learner):
                     break
         return self
 
-    # -- persistence (options.protocol.Learner.save / load)
+    # -- persistence (options.core.protocol.Learner.save / load)
     def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         opt_config, opt_arrays = optimizer_state(self.optimizer)
         config = asdict(self.config) | {"hidden": list(self.config.hidden), "obs_dim": self.obs_dim,
@@ -257,5 +257,5 @@ class TorchOptionCritic(Learner):
     @classmethod
     def load(cls, path: str | os.PathLike, *, env: Any) -> TorchOptionCritic:
         """The learner saved at ``path`` (network, Adam state, generator, counters), on ``env``;
-        :class:`~options.checkpoint.CheckpointError` if the file is not such a learner or does not fit ``env``."""
+        :class:`~options.core.checkpoint.CheckpointError` if the file is not such a learner or does not fit ``env``."""
         return super().load(path, env=env)

@@ -58,9 +58,9 @@ from typing import Any, Literal
 
 import numpy as np
 
-from .. import checkpoint
-from ..protocol import Budget, Callback, Learner, episode_stats
-from ..protocol import check_mask
+from ..core import checkpoint
+from ..core.protocol import Budget, Callback, Learner, episode_stats
+from ..core.protocol import check_mask
 from .checks import check_option, check_shared
 from .theory import boltzmann, sigmoid, start_distribution
 
@@ -202,7 +202,7 @@ class TabularOptionCritic(Learner):
     nor stepped (each episode's start is drawn from ``d0`` by that generator).
     For the same reason it does not execute through :class:`options.option.Option`
     and :func:`options.execution.run_option` or build
-    :class:`options.transition.Transition` objects: speed — building one
+    :class:`options.core.transition.Transition` objects: speed — building one
     ``Transition`` takes ≈ 1 µs, a third of a whole ≈ 3 µs step of this loop, and
     the benchmark's ≥ 10× margin over the reference code rests on this loop.  :meth:`learn` (or
     :meth:`set_env`) swaps in a new env of the same size (the transfer
@@ -286,7 +286,7 @@ class TabularOptionCritic(Learner):
               callback: Callback | None = None, progress_bar: bool = False) -> TabularOptionCritic:
         """Option-critic learning on ``env`` (via :meth:`set_env`) until the budget is spent; returns ``self``.
 
-        Per episode, ``options.protocol.episode_stats`` with ``decisions = 1 + switches``
+        Per episode, ``options.core.protocol.episode_stats`` with ``decisions = 1 + switches``
         (option choices), ``success`` = reached a terminal state, ``truncated`` = cut by
         ``max_steps`` or by ``total_steps`` (exact: ``num_timesteps`` grows by at most
         ``total_steps``), and ``switches`` (option terminations).  ``callback(stats)``
@@ -410,7 +410,7 @@ class TabularOptionCritic(Learner):
             self.theta, self.vartheta = np.array(th), np.array(vt)
         return self
 
-    # -- persistence (options.protocol.Learner.save / load)
+    # -- persistence (options.core.protocol.Learner.save / load)
     def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         return asdict(self.config), {name: getattr(self, name) for name in _TABLES}
 
@@ -424,6 +424,6 @@ class TabularOptionCritic(Learner):
 
     @classmethod
     def load(cls, path: str | os.PathLike, *, env: Any) -> TabularOptionCritic:
-        """The learner saved at ``path``, on ``env`` (same size); :class:`~options.checkpoint.CheckpointError`
+        """The learner saved at ``path``, on ``env`` (same size); :class:`~options.core.checkpoint.CheckpointError`
         if the file is not such a learner or does not fit ``env``."""
         return super().load(path, env=env)

@@ -22,7 +22,7 @@ Each cell runs one seed of the sweep (:mod:`skillworks.sweep.spec`: the cell's
 through :func:`hallway`, which runs one seed of the replication's learning part and returns,
 per goal, the steps-per-episode curve (``steps_G1``) and its first/final values.
 ``hallway-estimators`` sweeps :class:`PredictionConfig` through :func:`prediction`: the
-shared estimators of :mod:`options.values` evaluating one policy over options, scored
+shared estimators of :mod:`options.core.values` evaluating one policy over options, scored
 against its exact values. ``kitchen-skills`` sweeps :class:`skillworks.experiments.kitchen.KitchenConfig`
 through :func:`kitchen` (greedy evaluation curves of the high level).
 """
@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import numpy as np
 import tyro
 
-from options import values
+from options.core import values
 from options.execution import run_option
 from options.models import TabularMDP, option_models
 from options.option import initiation_mask
@@ -94,7 +94,7 @@ class PredictionConfig:
     """
 
     estimator: Literal["mc", "td0", "n-step", "td-lambda"] = "td0"
-    """Value estimator of :mod:`options.values`."""
+    """Value estimator of :mod:`options.core.values`."""
     alpha: float = 0.1
     """Step size."""
     lam: float = 0.9

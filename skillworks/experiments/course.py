@@ -43,8 +43,8 @@ from tqdm.auto import tqdm
 
 import worlds  # noqa: F401  (registers worlds/…)
 from options.learners import QLearning
-from options.transition import Transition
-from options.values import TD0, Linear
+from options.core.transition import Transition
+from options.core.values import TD0, Linear
 from skills import optimizers as O
 from skills.gradients import Reinforce, ReinforceConfig
 from skills.policies import (LinearPolicy, MLPPolicy, PeriodicFeatures, SoftmaxPolicy, particle_structured,

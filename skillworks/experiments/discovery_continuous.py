@@ -54,7 +54,8 @@ from options.env import OptionsEnv
 from options.graph import bottlenecks, subgoal_regions, transition_graph
 from options.hallway import skill_hallway_options
 from options.learners import QLearning
-from options.option import Option, check_count
+from options.option import Option
+from options.core.checks import check_count
 from options.regions import in_cells
 from options.smdp import evaluate
 from skills.dynamics import LinearGaussianModel, TransitionBuffer

@@ -47,7 +47,7 @@ from options.gradient import OptionPolicyGradient
 from options.hallway import goal_option, skill_hallway_options
 from options.learners import LinearQLearning, QLearning
 from options.option import Option
-from options.values import MonteCarlo, Tabular
+from options.core.values import MonteCarlo, Tabular
 from skills.hallway import SKILL_KINDS, imitated_dmp, load_hallway_skills, velocity_skill
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout

@@ -58,7 +58,7 @@ from options.gradient import OptionPolicyGradient
 from options.kitchen import (MODES, TIME_LIMITS, KitchenView, clear_counter, high_level_env, kitchen_options,
                              kitchen_world, push_pose_check)
 from options.learners import QLearning
-from options.values import MonteCarlo, Tabular
+from options.core.values import MonteCarlo, Tabular
 from skills import trained
 from skills.kitchen import SKILL_SETS, KitchenSkill, load_skills, make_skill, trained_file, trained_kinds
 from skills.optimizers import CEM, maximize

@@ -44,7 +44,7 @@ from typing import Any
 
 import numpy as np
 
-from options.option import check_count, check_positive
+from options.core.checks import check_count, check_positive
 from skills.dynamics import GPModel, TransitionBuffer
 from skills.gps import GPSConfig, GPSResult, guided_policy_search
 from skills.lqr import MPC, MPCConfig, QuadraticCost

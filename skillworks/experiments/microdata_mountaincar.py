@@ -42,7 +42,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from options.option import check_count, check_positive
+from options.core.checks import check_count, check_positive
 from skills.dynamics import TransitionBuffer, check_rows, check_transitions
 from skills.lqr import MPC, MPCConfig, QuadraticCost
 

@@ -32,9 +32,9 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import worlds  # noqa: F401  (registers worlds/…)
-from options.option import check_count
-from options.protocol import Learner
-from options.values import TD0, Linear
+from options.core.checks import check_count
+from options.core.protocol import Learner
+from options.core.values import TD0, Linear
 from skills.gradients import Reinforce
 from skills.natural import EpisodicNAC
 from skills.policies import PeriodicFeatures, SoftmaxPolicy

@@ -1,6 +1,6 @@
 """Shared state-value estimators: Monte Carlo, TD(0), n-step TD and TD(λ).
 
-Every estimator consumes only :class:`options.transition.Transition`.  The
+Every estimator consumes only :class:`options.core.transition.Transition`.  The
 bootstrap target of a transition is ``reward + discount · V(next_obs)``, where
 ``reward`` and ``discount`` come from the transition itself: ``r`` and ``γ`` for a
 primitive step, ``Σ_{i<k} γ^i r_i`` and ``γ^k`` for an option that ran ``k`` steps,
@@ -9,7 +9,7 @@ on primitive steps and SMDP TD on option transitions; no estimator takes a γ.
 ``V(next_obs)`` is never evaluated when ``discount == 0``, so a terminal
 observation is never looked up and never updated.
 
-Representations (``v(s) = w · x(s)``), defined in :mod:`options.representations`
+Representations (``v(s) = w · x(s)``), defined in :mod:`options.core.representations`
 and re-exported here with :class:`ObservationError`:
 
 * :class:`Tabular` — ``obs`` is an integer index in ``[0, n_states)``;
@@ -47,7 +47,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import checkpoint
-from .option import check_positive
+from .checks import check_positive
 from .representations import Linear, ObservationError, Representation, Tabular, representation_from
 from .transition import Transition
 

@@ -1,4 +1,4 @@
-"""Linear value-function representations ``v(s) = w · x(s)``, shared by the estimators of :mod:`options.values`.
+"""Linear value-function representations ``v(s) = w · x(s)``, shared by the estimators of :mod:`options.core.values`.
 
 * :class:`Tabular` — ``obs`` is an integer index in ``[0, n_states)``;
   ``x(s)`` is one-hot, implemented by indexing: ``v(s) = w[s]``.
@@ -11,7 +11,7 @@ the step ``w += amount · x(s)`` and its batched form
 eligibility trace, accumulating ``e ← decay · e + x(s)`` or replacing
 (``e ← decay · e`` then ``e[s] = 1`` for :class:`Tabular`,
 ``e ← min(decay · e + x, 1)`` for :class:`Linear`).  :func:`representation_from` rebuilds one from a checkpoint's
-description and weights.  :mod:`options.values` re-exports the representations and
+description and weights.  :mod:`options.core.values` re-exports the representations and
 :class:`ObservationError`.
 """
 
@@ -157,7 +157,7 @@ class Tabular(Representation):
 class Linear(Representation):
     """``v(s) = w · x(s)`` with ``x(s) = features(obs)``, a vector of ``n_features`` numbers.
 
-    Replacing traces (:class:`~options.values.TDLambda`) are defined for binary features:
+    Replacing traces (:class:`~options.core.values.TDLambda`) are defined for binary features:
     ``e ← min(decay·e + x, 1)`` element-wise, which sets the trace of each active
     feature to 1; for non-binary features this clips every trace at 1.
     """

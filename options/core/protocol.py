@@ -32,10 +32,10 @@ by masks)::
   equal to ``steps`` for primitive learners), ``return`` (discounted), ``success``
   (the episode terminated, i.e. reached its goal) and ``truncated``.  They
   accumulate in ``learner.episode_stats`` over every ``learn`` call.
-* ``save`` writes the :mod:`options.checkpoint` format: ``kind``, ``version``, the
+* ``save`` writes the :mod:`options.core.checkpoint` format: ``kind``, ``version``, the
   learner's configuration and arrays, its generator states and counters, so that a
   loaded learner predicts identically and continues learning identically.  Every
-  failure to load is a :class:`~options.checkpoint.CheckpointError`.  Code (feature
+  failure to load is a :class:`~options.core.checkpoint.CheckpointError`.  Code (feature
   maps, options) is not saved: pass it again to ``load`` as keywords.
 
 Generators: a learner owns one ``numpy.random.Generator`` seeded by its ``seed``;
@@ -60,8 +60,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from . import checkpoint
-# check_gamma, check_natural, check_positive: for skills, see the import rules
-from .option import check_count, check_gamma, check_natural, check_positive  # noqa: F401
+from .checks import check_count, check_natural
 
 __all__ = [
     "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered", "check_mask",
