@@ -173,7 +173,7 @@ class OptionPolicyGradient(OptionLearner):
         """0 for integer states; with features, the axes of the observations it learned on (``None`` before)."""
         if self.policy.tabular:
             return 0
-        return None if self.observation_shape is None else len(self.observation_shape)
+        return self.learned_observation_ndim()
 
     # -- learning
     def begin_episode(self) -> None:

@@ -300,7 +300,7 @@ class LinearQLearning(_TabularQ):
 
     def observation_ndim(self) -> int | None:
         """Axes of the observations of the env it learned on; ``None`` (never a batch) before it learned."""
-        return None if self.observation_shape is None else len(self.observation_shape)
+        return self.learned_observation_ndim()
 
     def _x(self, obs: Any) -> np.ndarray:
         x = np.asarray(self.features(obs), dtype=float).ravel()

@@ -114,6 +114,11 @@ class OptionLearner(Learner):
     observation_shape: tuple[int, ...] | None = None
     """Shape of one observation of the env the learner last learned on (``None`` before its first ``learn``)."""
 
+    def learned_observation_ndim(self) -> int | None:
+        """Axes of :attr:`observation_shape`; ``None`` before the first ``learn`` (for learners on feature maps,
+        which cannot tell an observation's shape themselves)."""
+        return None if self.observation_shape is None else len(self.observation_shape)
+
     def begin_episode(self) -> None:
         """Called before every episode of :meth:`learn`."""
 

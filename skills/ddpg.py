@@ -57,7 +57,7 @@ from gymnasium import spaces
 from torch import nn
 
 from options.core import checkpoint
-from options.core.protocol import (Budget, Callback, Learner, env_observation_ndim, episode_stats, load_optimizer_state,
+from options.core.protocol import (Budget, Callback, Learner, episode_stats, load_optimizer_state,
                                    optimizer_state)
 from options.core.checks import check_count, check_gamma, check_natural, check_positive
 
@@ -266,10 +266,6 @@ class DDPG(Learner):
         return c.noise_sigma * self.rng.standard_normal(self.act_dim)
 
     batched_predict = True
-
-    def observation_ndim(self) -> int | None:
-        """Axes of one observation of its env (``None`` without one)."""
-        return env_observation_ndim(self.env)
 
     def _predict(self, observation: Any, state: Any, deterministic: bool,
                  mask: np.ndarray | None) -> tuple[np.ndarray, None]:

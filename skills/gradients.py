@@ -63,8 +63,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.core.protocol import (Budget, Callback, Learner, env_observation_ndim, episode_stats, load_optimizer_state,
-                              optimizer_state)
+from options.core.protocol import (Budget, Callback, Learner, episode_stats, load_optimizer_state,
+                                   optimizer_state)
 from options.core.transition import Transition
 from options.core.values import discounted_returns
 
@@ -129,10 +129,6 @@ class _PolicyGradient(Learner):
                  mask: np.ndarray | None) -> tuple[Any, None]:
         """``(action, None)``: the policy's mode (or a sample) at ``observation``, among the actions ``mask`` allows."""
         return self.policy.act(observation, deterministic=deterministic, mask=mask), None
-
-    def observation_ndim(self) -> int | None:
-        """Axes of one observation of its env (``None`` without one)."""
-        return env_observation_ndim(self.env)
 
     def _begin(self, env: Any, total_steps: int | None, total_episodes: int | None, progress_bar: bool):
         budget = Budget(total_steps, total_episodes)

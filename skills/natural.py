@@ -56,7 +56,7 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
-from options.core.protocol import Budget, Callback, Learner, env_observation_ndim, episode_stats
+from options.core.protocol import Budget, Callback, Learner, episode_stats
 from options.core.checks import check_count, check_gamma, check_positive
 from options.core.values import discounted_returns
 
@@ -276,10 +276,6 @@ class _NaturalLearner(Learner):
                  mask: np.ndarray | None) -> tuple[Any, None]:
         """``(action, None)``: the policy's mode (or a sample) at ``observation``, among the actions ``mask`` allows."""
         return self.policy.act(observation, deterministic=deterministic, mask=mask), None
-
-    def observation_ndim(self) -> int | None:
-        """Axes of one observation of its env (``None`` without one)."""
-        return env_observation_ndim(self.env)
 
     def _episode(self, budget: Budget) -> tuple[Episode, dict[str, Any]]:
         obs, _ = self.env.reset(seed=self._reset_seed())

@@ -470,9 +470,8 @@ def test_every_documented_cluster_line_runs_on_the_cluster(cluster, tmp_path):
         words = [w.replace("ray://<head-ip>:10001", cluster.client_address).replace("<head-ip>:6379", cluster.address)
                  for w in small(line)]
         out_dir = work / f"sweep-{i}"
-        words = [w for w in words if w != "--out"]                  # each line into a folder of its own
-        if line.option("--out"):
-            words.remove(line.option("--out"))
+        if "--out" in words:                                         # each line into a folder of its own
+            del words[words.index("--out"):words.index("--out") + 2]
         out = subprocess.run(words + ["--out", str(out_dir), "--quiet", "--no-tensorboard"], cwd=work, env=env,
                              capture_output=True, text=True, timeout=600)
         if out.returncode != 0:

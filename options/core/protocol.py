@@ -136,7 +136,7 @@ class Learner(ABC):
     """The base of every learner: the shared verbs, statistics, callback rule and save/load.
 
     Subclasses set ``kind`` (the checkpoint kind) and ``version``, and implement
-    :meth:`learn`, :meth:`predict`, :meth:`_get_state` and :meth:`_from_state`.
+    :meth:`learn`, :meth:`_predict` (which :meth:`predict` calls), :meth:`_get_state` and :meth:`_from_state`.
     They call :meth:`_init_protocol` in ``__init__``.
     """
 
@@ -185,13 +185,13 @@ class Learner(ABC):
         if ndim is None or np.ndim(observation) <= ndim:
             fresh = episode_start is not None and bool(np.any(episode_start))
             return self._predict(observation, None if fresh else state, deterministic, action_masks)
+        if self.batched_predict and state is None:
+            return self._predict(observation, None, deterministic, action_masks)
         n = len(observation)
         starts = np.zeros(n, bool) if episode_start is None else np.asarray(episode_start, bool).reshape(n)
         states = [None] * n if state is None else list(state)
         if len(states) != n:
             raise ValueError(f"state holds {len(states)} entries for a batch of {n} observations")
-        if self.batched_predict and state is None:
-            return self._predict(observation, None, deterministic, action_masks)
         masks = [None] * n if action_masks is None else list(np.asarray(action_masks))
         if len(masks) != n:
             raise ValueError(f"action_masks holds {len(masks)} masks for a batch of {n} observations")
@@ -206,9 +206,11 @@ class Learner(ABC):
         """``(action, state)`` for one observation (or a batch, where :attr:`batched_predict`)."""
 
     def observation_ndim(self) -> int | None:
-        """Axes of one observation (0: an integer state, the default); ``None`` when the learner cannot tell,
-        and :meth:`predict` then never reads an observation as a batch."""
-        return 0
+        """Axes of one observation: those of the learner's env (``self.env``) where it keeps one, else 0 (an
+        integer state); ``None`` when the learner cannot tell, and :meth:`predict` then never reads an
+        observation as a batch."""
+        env = getattr(self, "env", None)
+        return 0 if env is None else env_observation_ndim(env)
 
     def _reset_seed(self) -> int | None:
         """The seed of the next world reset: the learner's seed for its first episode, then ``None``."""

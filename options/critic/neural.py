@@ -44,9 +44,9 @@ import torch
 from torch import nn
 
 from ..core import checkpoint
-from ..core.protocol import Budget, Callback, Learner, episode_stats, load_optimizer_state, optimizer_state
+from ..core.protocol import (Budget, Callback, Learner, check_mask, episode_stats, load_optimizer_state,
+                             optimizer_state)
 from ..core.transition import Transition
-from ..core.protocol import check_mask, env_observation_ndim
 from .checks import check_option, check_shared
 from .theory import boltzmann
 
@@ -156,10 +156,6 @@ class TorchOptionCritic(Learner):
 
     def _sample(self, p: np.ndarray) -> int:
         return int(min(np.searchsorted(np.cumsum(p), self.rng.random(), side="right"), len(p) - 1))
-
-    def observation_ndim(self) -> int:
-        """Axes of one observation of its env."""
-        return env_observation_ndim(self.env)
 
     def _predict(self, observation: Any, state: int | None, deterministic: bool,
                  mask: np.ndarray | None) -> tuple[int, int]:
