@@ -122,6 +122,7 @@ class Cluster:
     session: int               # session of the head's ``ray start --block``: every process of the cluster
     env: dict[str, str]        # the environment of the head and of its clients (HOME holds the token)
     client_address: str        # ray://127.0.0.1:<port> of the head's Ray Client server
+    temp_dir: Path             # --temp-dir of the head: its session logs
 
 
 def ray_cli() -> str:
@@ -203,7 +204,7 @@ def cluster(tmp_path_factory):
     head, address, client_address = start_head(temp_dir, env)
     try:
         wait_ready(head, temp_dir)
-        yield Cluster(address, head.pid, env, client_address)
+        yield Cluster(address, head.pid, env, client_address, temp_dir)
     finally:
         stop_head(head)
         left = cluster_processes(head.pid, temp_dir)
@@ -449,6 +450,15 @@ def test_the_readme_ray_block_makes_a_token_starts_a_head_and_runs_a_suite():
     assert lines[2].startswith("skillworks ablate") and "--ray-address <head-ip>:6379" in lines[2]
 
 
+CLIENT_SERVER_FAILED = "Starting Ray client server failed"
+
+
+def client_server_logs(temp_dir: Path) -> str:
+    """The tails of the head's ``ray_client_server_*`` logs (Ray Client's per-client servers)."""
+    paths = sorted(temp_dir.glob("session_*/logs/ray_client_server_*"))
+    return "\n".join(f"--- {p.name}\n{p.read_text(errors='replace')[-1500:]}" for p in paths) or "(no logs found)"
+
+
 @pytest.mark.slow
 @requires_ray
 def test_every_documented_cluster_line_runs_on_the_cluster(cluster, tmp_path):
@@ -472,8 +482,15 @@ def test_every_documented_cluster_line_runs_on_the_cluster(cluster, tmp_path):
         out_dir = work / f"sweep-{i}"
         if "--out" in words:                                         # each line into a folder of its own
             del words[words.index("--out"):words.index("--out") + 2]
-        out = subprocess.run(words + ["--out", str(out_dir), "--quiet", "--no-tensorboard"], cwd=work, env=env,
-                             capture_output=True, text=True, timeout=600)
+        command = words + ["--out", str(out_dir), "--quiet", "--no-tensorboard"]
+        out = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True, timeout=600)
+        if out.returncode != 0 and CLIENT_SERVER_FAILED in out.stderr:
+            # Ray Client's per-client server process sometimes dies at start on a loaded machine (Ray's own
+            # proxier, before any run of ours): its log goes into the message, and the line is tried once more
+            logs = client_server_logs(cluster.temp_dir)
+            out = subprocess.run(command, cwd=work, env=env, capture_output=True, text=True, timeout=600)
+            if out.returncode != 0:
+                failures.append(f"{line}\n  Ray Client server logs of the first try:\n{logs}")
         if out.returncode != 0:
             failures.append(f"{line}\n  exit {out.returncode}: {out.stderr[-2000:]}")
             continue
