@@ -1,10 +1,10 @@
 """Success of the SEDS hallway skill against the DMP hallway skill, in and far outside the demonstrations' region.
 
-Task (:mod:`skillworks.experiments.seds_hallway`): for each of the eight hallway options of
+Task (:mod:`skillworks.tasks.hallway.seds`): for each of the eight hallway options of
 the continuous four rooms and each of 5 seeds, 4 planner demonstrations from the half of the
 room nearest the hallway; a :class:`skills.seds.SEDS` (Khansari-Zadeh & Billard 2011;
 3 components, contraction margin δ = 0.5/s, speed gain 2, saturated at the world's speed) and
-the DMP that :func:`skills.hallway.imitated_dmp` builds (imitation only) are fitted to the same
+the DMP that :func:`skillworks.tasks.hallway.skills.imitated_dmp` builds (imitation only) are fitted to the same
 demonstrations and run as ``Option.from_skill`` options in ``FourRoomsEnv`` from the same starts:
 20 held-out starts inside the demonstrations' bounding box, 20 starts in the room outside it
 (grown by half a cell), and starts at the room's other hallway moving in.
@@ -26,7 +26,7 @@ from __future__ import annotations
 
 
 from benchmarks._report import emit, seed_summary
-from skillworks.experiments.seds_hallway import SedsHallwayConfig, run
+from skillworks.tasks.hallway.seds import SedsHallwayConfig, run
 
 PEER = "DMP (skillworks)"
 SMALL_MARGIN = 0.05

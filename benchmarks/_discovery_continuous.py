@@ -1,6 +1,6 @@
 """Options discovered from random driving in the continuous four rooms, against the hand-designed hallway skills.
 
-:mod:`skillworks.experiments.discovery_continuous`: 20 000 steps of smooth random commands build the
+:mod:`benchmarks.experiments.discovery_continuous`: 20 000 steps of smooth random commands build the
 sampled cell graph; betweenness on it gives the subgoals (moved to their doorways); one model-based
 skill per (subgoal, region) is trained (a linear drive model fitted to the samples, MPC along the
 shortest path on the sampled graph, checked from 10 starts each; every step counted) plus a goal
@@ -33,7 +33,7 @@ import numpy as np
 
 
 from benchmarks._report import emit, seed_summary
-from skillworks.experiments.discovery_continuous import DiscoveryContinuousConfig, run
+from benchmarks.experiments.discovery_continuous import DiscoveryContinuousConfig, run
 
 SEEDS, FULL_SEEDS = 3, 10
 

@@ -33,9 +33,9 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks._report import emit, per_seed, seed_summary
-from options.kitchen import kitchen_world
-from skills.kitchen import load_skills
-from skillworks.experiments.kitchen import KitchenConfig, learn_high_level, training_info
+from skillworks.tasks.kitchen.options import kitchen_world
+from skillworks.tasks.kitchen.skills import load_skills
+from skillworks.tasks.kitchen.experiment import KitchenConfig, learn_high_level, training_info
 from skillworks.baselines import ALGOS, flat_budget, flat_seeds
 from skillworks.processes import pool_map
 

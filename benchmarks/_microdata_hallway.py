@@ -1,7 +1,7 @@
 """Episodes of interaction until a continuous hallway option reaches its hallway from ≥ 0.9 of held-out starts.
 
 * ``model_based_hallway_skill_episodes`` — the model-based skill of
-  :mod:`skillworks.experiments.microdata_hallway` (one 60-step episode of smooth random commands,
+  :mod:`benchmarks.experiments.microdata_hallway` (one 60-step episode of smooth random commands,
   a linear model, MPC along the planner path; one more episode and a refit while below the goal),
   the random episode included; median over the eight hallway options × seeds 0–9, 20 held-out
   starts each (``seds_hallway.room_starts`` over the room, ``seds_hallway.success``).  Peers, counted
@@ -28,8 +28,7 @@ import numpy as np
 
 
 from benchmarks._report import emit, seed_summary
-from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, model_based_episodes,
-                                                      peer_episodes)
+from benchmarks.experiments.microdata_hallway import MicrodataHallwayConfig, model_based_episodes, peer_episodes
 
 SEEDS = tuple(range(10))
 OPTIONS = tuple(range(8))

@@ -3,7 +3,7 @@
 * ``mountaincar_model_based_episodes`` — real episodes of Gymnasium's ``MountainCarContinuous-v0``
   (the random first one included) until an episode's return is > 90, by the feature-linear model
   + deadline iLQR-MPC loop of
-  :func:`skillworks.experiments.microdata_mountaincar.mountaincar_model_based`; median over
+  :func:`benchmarks.experiments.microdata_mountaincar.mountaincar_model_based`; median over
   seeds 1–10 (goal ≤ 10).  Peer: the lecture ES on a linear policy
   (:func:`skillworks.experiments.course.mountaincar`, population 100, 10 elites), its first
   episode with a return > 90 (``solved_at``), median over the same seeds.  Beside the medians: the
@@ -23,7 +23,7 @@ import numpy as np
 
 from benchmarks._report import emit, seed_summary
 from skillworks.experiments.course import mountaincar
-from skillworks.experiments.microdata_mountaincar import MountainCarConfig, mountaincar_model_based
+from benchmarks.experiments.microdata_mountaincar import MountainCarConfig, mountaincar_model_based
 
 SEEDS = tuple(range(1, 11))
 ES_POPSIZE, ES_ITERATIONS = 100, 10

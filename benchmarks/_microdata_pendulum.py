@@ -2,10 +2,10 @@
 
 * ``pendulum_swingup_model_based_episodes`` — real 100-step episodes (the random first one
   included) until an episode is held within 0.1 rad of upright for its last 20 steps, by the
-  GP + iLQR-MPC loop of :func:`skillworks.experiments.microdata.pendulum_swingup`; median over
+  GP + iLQR-MPC loop of :func:`benchmarks.experiments.microdata_pendulum.pendulum_swingup`; median over
   seeds 1–10 (goal ≤ 10).  Peer: the course's tabular Q-learning swing-up, the first training
   budget of 125, 250, 500, … episodes (of 200 steps) whose greedy episode is held by the same
-  rule (:func:`~skillworks.experiments.microdata.qlearning_episodes`), median over the same seeds.
+  rule (:func:`~benchmarks.experiments.microdata_pendulum.qlearning_episodes`), median over the same seeds.
   Beside the medians: the IQM over the seeds with its 95 % stratified-bootstrap interval, the
   peer's, and the probability that a model-based run needs fewer episodes than a Q-learning run
   (``_report.seed_summary``; a run that is never held counts as one episode more than its budget,
@@ -28,8 +28,7 @@ import numpy as np
 from benchmarks._report import emit, seed_summary
 from skills.gps import GPSConfig
 from skills.lqr import MPCConfig
-from skillworks.experiments.microdata import (MicrodataConfig, gps_success, pendulum_swingup,
-                                              qlearning_episodes)
+from benchmarks.experiments.microdata_pendulum import MicrodataConfig, gps_success, pendulum_swingup, qlearning_episodes
 
 SEEDS = tuple(range(1, 11))
 Q_BUDGETS = (125, 250, 500, 1000, 2000, 4000)

@@ -73,7 +73,7 @@ import numpy as np
 
 from benchmarks._report import emit, seed_summary
 from options.discovery import discover, empirical_model
-from options.hallway import dead_end_rooms, hallway_options
+from options.room_options import dead_end_rooms, hallway_options
 from options.env import OptionsEnv
 from options.learners import QLearning
 from options.models import (TabularMDP, iterations_to_accuracy, min_expected_steps, option_model,

@@ -13,13 +13,13 @@ machine slows both sides alike rather than whichever runs while it peaks):
 * ``smdp_q_g1_episodes`` — SMDP Q-learning over the eight hallway options, goal G1,
   deterministic moves, ε = 0.1, α = 1/8: the median over ``Q_SEEDS`` seeds of the episodes
   until the greedy policy's exact expected steps from the start are ≤ 1.1 × the optimal
-  expected steps (:func:`skillworks.experiments.hallway.episodes_to_near_optimal`).  Peer: simpleoptions'
+  expected steps (:func:`skillworks.tasks.hallway.experiment.episodes_to_near_optimal`).  Peer: simpleoptions'
   median of 3 episodes as recorded on this kind of machine (not re-run here).  Ratio = ours / peer.
 * ``hallway_replication_seconds`` — wall time of the learning runs of the hallway replication
   (SMDP Q-learning, goals G1 and G2 × option sets A, H, A+H × 30 seeds × 1000 episodes) on the
-  vectorised path (:func:`skillworks.experiments.hallway.learning_runs`, all 180 runs at once in one
+  vectorised path (:func:`skillworks.tasks.hallway.experiment.learning_runs`, all 180 runs at once in one
   process).  Peer: the per-seed path, the same 180 runs of
-  :func:`~skillworks.experiments.hallway.learning_run` on 2 worker processes, run right after it in
+  :func:`~skillworks.tasks.hallway.experiment.learning_run` on 2 worker processes, run right after it in
   this process.  Ratio = ours / peer.  Extra keys: both CPU times (this process and its waited-for
   workers, ``os.times``: on a loaded machine the honest comparison), whether every run's steps per
   episode are identical on both paths, and ``full_run_s``, the wall time of ``skillworks hallway`` on
@@ -157,7 +157,7 @@ SIMPLEOPTIONS_EPISODES = 3.0
 
 def smdp_q_g1_episodes(seeds: int = Q_SEEDS) -> float:
     """Figure ``smdp_q_g1_episodes``: median episodes to a near-optimal greedy policy (G1, deterministic)."""
-    from skillworks.experiments.hallway import episodes_to_near_optimal
+    from skillworks.tasks.hallway.experiment import episodes_to_near_optimal
 
     episodes = [episodes_to_near_optimal(seed) for seed in range(seeds)]
     never = sum(e is None for e in episodes)
@@ -179,7 +179,7 @@ def _cpu_seconds() -> float:
 
 def _per_seed_run(job: tuple[str, str, int]) -> np.ndarray:
     """One run of the per-seed path (a worker's job)."""
-    from skillworks.experiments.hallway import HallwayConfig, learning_run
+    from skillworks.tasks.hallway.experiment import HallwayConfig, learning_run
 
     return learning_run(HallwayConfig(), *job)
 
@@ -189,7 +189,7 @@ def hallway_replication_seconds(workers: int = 2) -> tuple[float, float]:
     replication, vectorised and per seed, side by side; returns both wall times."""
     import tempfile
 
-    from skillworks.experiments.hallway import HallwayConfig, learning_runs, run
+    from skillworks.tasks.hallway.experiment import HallwayConfig, learning_runs, run
     from skillworks.processes import pool_map
 
     config = HallwayConfig()

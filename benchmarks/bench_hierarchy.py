@@ -61,8 +61,8 @@ def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, fla
     ``start="corner"`` starts every episode in the paper's upper-left corner instead of a random cell;
     its figures are named ``fourrooms_corner_success``, ``fourrooms_corner_flat_ppo_success``, ....
     """
-    from skills.hallway import load_hallway_skills
-    from skillworks.experiments.hallway_continuous import STARTS, ContinuousConfig, learn_and_evaluate, make_options
+    from skillworks.tasks.hallway.skills import load_hallway_skills
+    from skillworks.tasks.hallway.continuous import STARTS, ContinuousConfig, learn_and_evaluate, make_options
     from worlds.four_rooms import FourRoomsEnv
 
     lines = []
@@ -88,7 +88,7 @@ def fourrooms(seeds: int = 5, episodes: int = 100, eval_episodes: int = 100, fla
               f"{int(np.median(learn_steps))} (median) = {total}  [{time.perf_counter() - t0:.1f} s]")
     # imitation only: DMPs fitted to planner demonstrations (no env step), no ES refinement
     from options.regions import hallway_regions
-    from skills.hallway import imitated_dmp
+    from skillworks.tasks.hallway.skills import imitated_dmp
     from worlds.layouts import FOUR_ROOMS
 
     rng = np.random.default_rng(0)

@@ -1,13 +1,13 @@
 """Kitchen tasks whose order matters (:mod:`worlds.kitchen_tasks`): random option choice vs a learned high level.
 
 For each task of :data:`TASKS` (``n_dishes``, ``difficulty``, ``task_seed``) over the
-shipped kitchen skills as options (:func:`options.kitchen_tasks.order_high_level_env`):
+shipped kitchen skills as options (:func:`skillworks.tasks.kitchen.order.order_high_level_env`):
 
 * **random**: a uniformly random choice among the options the initiation masks allow,
   at every decision, on ``eval_episodes`` seeded episodes;
 * **learned**: SMDP Q-learning (Bradtke & Duff 1995, "Reinforcement learning methods for
   continuous-time Markov decision problems"; :class:`options.learners.QLearning`, ε-greedy) on the
-  placed-dishes abstraction (:class:`options.kitchen_tasks.PlacedStatus`) for ``episodes`` high-level episodes,
+  placed-dishes abstraction (:class:`skillworks.tasks.kitchen.order.PlacedStatus`) for ``episodes`` high-level episodes,
   evaluated greedily (random ties) every ``eval_every`` episodes on ``checkpoint_episodes`` episodes and at
   the end on the same ``eval_episodes`` seeded episodes as the random choice.
 
@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 
 from benchmarks._report import emit
-from options.kitchen_tasks import order_high_level_env, order_world, rank_policy
+from skillworks.tasks.kitchen.order import order_high_level_env, order_world, rank_policy
 from options.learners import QLearning
 from options.smdp import run_decisions
-from skills.kitchen import load_skills
+from skillworks.tasks.kitchen.skills import load_skills
 from skillworks.processes import pool_map
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -1,8 +1,8 @@
 """Kitchen family: random choice vs a learned high level on hard tasks, and skill transfer to unseen tasks.
 
-Runs :func:`skillworks.experiments.kitchen_transfer.run` (skills trained once on the 3-block
+Runs :func:`benchmarks.experiments.kitchen_transfer.run` (skills trained once on the 3-block
 kitchen; :data:`worlds.kitchen_tasks.HARD_TASKS`, never seen in training, learned at the high
-level only by :class:`options.kitchen_tasks.RankPosterior`) and prints one JSON line per figure:
+level only by :class:`skillworks.tasks.kitchen.rank_posterior.RankPosterior`) and prints one JSON line per figure:
 
 * ``kitchen_random_allowed_success``: a uniform choice among the allowed options, mean success over
   the hard tasks' episodes (goal ≤ 0.3), with its stratified-bootstrap interval;
@@ -36,7 +36,7 @@ import numpy as np
 
 from benchmarks._report import emit, seed_summary
 from skillworks import stats
-from skillworks.experiments.kitchen_transfer import TransferConfig, run
+from benchmarks.experiments.kitchen_transfer import TransferConfig, run
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -17,7 +17,7 @@ import numpy as np
 import tyro
 
 from options.env import OptionsEnv
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.learners import QLearning
 from options.models import primitive_options
 from skillworks.plots import mean_ci

@@ -16,10 +16,10 @@ from typing import Literal
 import numpy as np
 import tyro
 
-from options.kitchen import high_level_env, kitchen_world
+from skillworks.tasks.kitchen.options import high_level_env, kitchen_world
 from options.learners import QLearning
 from options.smdp import evaluate
-from skills.kitchen import load_skills
+from skillworks.tasks.kitchen.skills import load_skills
 
 
 @dataclass

@@ -31,7 +31,7 @@ Positions are read from the observation by ``position``: a pair of indices
 
 :func:`hallway_regions` gives the initiation and termination of the continuous
 hallway options (one per room and hallway of that room, in the order of
-:func:`options.hallway.hallway_options`).
+:func:`options.room_options.hallway_options`).
 """
 
 from __future__ import annotations
@@ -322,7 +322,7 @@ def hallway_regions(layout: Layout, position: Position = (0, 1)) -> list[tuple[i
     """``(room, target hallway, initiation, termination)`` for every continuous hallway option.
 
     Ordered by room, then hallway in ``layout.hallways`` order — the order of
-    :func:`options.hallway.hallway_options`.  Initiation: in the room or at one of
+    :func:`options.room_options.hallway_options`.  Initiation: in the room or at one of
     the room's *other* hallways.  Termination: at the target hallway, or away from
     the room (in another room, or a hallway that does not open onto the room).  While the agent crosses another hallway
     of the room the option continues (its time limit bounds a skill that stalls).

@@ -1,11 +1,11 @@
 """The ``skillworks`` command: experiments, ablation sweeps, benchmarks and episode videos.
 
-Each subcommand hands its arguments to the ``main(argv)`` of a module, so
-``skillworks hallway --help`` is the hallway experiment's own help::
+Each subcommand (listed once, in :mod:`skillworks.registry`) hands its arguments to the
+``main(argv)`` of a module, so ``skillworks hallway --help`` is the hallway experiment's own help::
 
-    skillworks hallway [...]          skillworks.experiments.hallway  (four-room options replication;
+    skillworks hallway [...]          skillworks.tasks.hallway.experiment  (four-room options replication;
                                       --world continuous: skills as options on physics)
-    skillworks kitchen [...]          skillworks.experiments.kitchen  (kitchen skills and options)
+    skillworks kitchen [...]          skillworks.tasks.kitchen.experiment  (kitchen skills and options)
     skillworks option-learning [...]  skillworks.experiments.option_learning (intra-option, discovery)
     skillworks course [...]           skillworks.experiments.course   (the course reproductions)
     skillworks ablate  SUITE|FILE     skillworks.experiments.ablations (sweeps: variants × seeds, Ray)
@@ -27,22 +27,12 @@ import sys
 from collections.abc import Callable
 
 from .commands import version_line
+from .registry import commands
 
 __all__ = ["main", "COMMANDS", "CommandUnavailable"]
 
-COMMANDS: dict[str, tuple[str, str]] = {
-    "hallway": ("skillworks.experiments.hallway",
-                "four-room hallway options: planning and SMDP Q-learning curves (--world continuous: physics)"),
-    "kitchen": ("skillworks.experiments.kitchen", "kitchen world: learned skills composed by options"),
-    "option-learning": ("skillworks.experiments.option_learning",
-                        "intra-option Q-learning, discovered options, interruption"),
-    "option-critic": ("skillworks.experiments.option_critic",
-                      "option-critic transfer in the four rooms: 4 and 8 options vs actor-critic and SARSA(0)"),
-    "course": ("skillworks.experiments.course", "course reproductions: ES and policy gradients on the lecture tasks"),
-    "ablate": ("skillworks.experiments.ablations", "run an ablation sweep (built-in suite or TOML/JSON file); resumable"),
-    "bench": ("skillworks.bench", "list or run the benchmarks (benchmarks/bench_*.py of a source checkout)"),
-    "render": ("skillworks.render", "write one episode of a world to a GIF"),
-}
+COMMANDS: dict[str, tuple[str, str]] = commands()
+"""Every subcommand → (module with ``main(argv)``, help line), from :mod:`skillworks.registry`."""
 
 
 class CommandUnavailable(RuntimeError):

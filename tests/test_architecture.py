@@ -5,6 +5,10 @@ Rules (docs/architecture.md): ``worlds`` imports none of ours; ``options`` may i
 ``worlds``); ``skills`` imports only the kernel of options; ``options`` never imports
 ``skills``; ``skillworks`` (the application) imports all three; nothing imports
 ``examples`` (short scripts, not installed).  Imports inside functions count too.
+
+Task families have rooms, ``skillworks.tasks.<family>``, which import no other room; no
+module of ``options`` or ``skills`` is named after a family, and a module of ``worlds``
+named after one is the file of a registered world.
 """
 
 from __future__ import annotations
@@ -26,6 +30,9 @@ OURS = set(PACKAGES) | {"examples"}
 KERNEL = "options.core"
 """What ``skills`` may import of ``options``, and what imports nothing of ours but itself (and ``worlds``)."""
 LINE_LIMIT = 600
+ROOMS = "skillworks.tasks"
+FAMILIES = sorted(p.name for p in (ROOT / "skillworks" / "tasks").iterdir() if (p / "__init__.py").exists())
+"""The task families: the rooms under ``skillworks/tasks/``."""
 
 
 def _modules() -> list[Path]:
@@ -75,6 +82,9 @@ def violations(path: Path, source: str | None = None) -> list[str]:
             bad.append(f"{module} (nothing imports examples)")
         elif in_kernel and other != "worlds" and not (module == KERNEL or module.startswith(KERNEL + ".")):
             bad.append(f"{module} (the kernel imports only itself and worlds)")
+        elif here.startswith(ROOMS + ".") and module.startswith(ROOMS + ".") \
+                and module.split(".")[2] != here.split(".")[2]:
+            bad.append(f"{module} (a task room imports no other room)")
         elif other == top:
             continue
         elif top == "worlds":
@@ -95,7 +105,8 @@ def test_imports_follow_the_rules(path):
 
 def test_the_rules_see_every_kind_of_import():
     assert {"options.core.checkpoint", "skills.trained", "skills.base", "worlds.kitchen"} <= imports_of(
-        ROOT / "skills" / "kitchen.py")                        # lazy, relative and absolute imports
+        ROOT / "skillworks" / "tasks" / "kitchen" / "skills.py")  # lazy and absolute imports
+    assert {"skills.dmp"} <= imports_of(ROOT / "skills" / "velocity.py")  # relative
     probe = ROOT / "skills" / "probe.py"
     source = ("from options.option import Option\nfrom options.core import checkpoint\nfrom . import trained\n"
               "def f():\n    import examples.hallway\n    from skillworks.runs import RunFolder\n")
@@ -109,6 +120,21 @@ def test_the_rules_see_every_kind_of_import():
         "options.option (the kernel imports only itself and worlds)"]
     assert violations(ROOT / "options" / "probe.py", "import skills.dmp\nimport worlds.grid\n") == [
         "skills.dmp (options imports only worlds)"]
+    assert violations(ROOT / "skillworks" / "tasks" / "kitchen" / "probe.py",
+                      "from skillworks.tasks.hallway import skills\nfrom . import options\n") == [
+        "skillworks.tasks.hallway.skills (a task room imports no other room)"]
+
+
+def test_every_task_family_has_a_room_and_the_generic_packages_none():
+    import gymnasium as gym
+    import worlds  # noqa: F401  (registers the worlds)
+    assert {"hallway", "kitchen"} <= set(FAMILIES)
+    world_files = {spec.entry_point.partition(":")[0] for spec in gym.registry.values()
+                   if isinstance(spec.entry_point, str) and spec.entry_point.startswith("worlds.")}
+    named = [_name(p) for p in _modules() if p.parts[len(ROOT.parts)] in ("options", "skills", "worlds")
+             and any(f in part for part in p.relative_to(ROOT).with_suffix("").parts for f in FAMILIES)]
+    assert named and all(m.startswith("worlds.") for m in named), f"task code outside its room: {named}"
+    assert set(named) <= world_files, f"modules of worlds/ named after a task but holding no world: {set(named) - world_files}"
 
 
 @pytest.mark.parametrize("path", _modules() + sorted((ROOT / "examples").glob("*.py")),
@@ -134,11 +160,12 @@ def test_examples_are_scripts_of_the_public_api():
 
 
 def test_benchmarks_import_skillworks_not_examples():
-    for path in sorted((ROOT / "benchmarks").glob("*.py")):
+    for path in sorted((ROOT / "benchmarks").rglob("*.py")):
         assert not {m for m in imports_of(path) if m.startswith("examples")}, path.name
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks").glob("*.py")), ids=lambda p: p.name)
+@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks").rglob("*.py")),
+                         ids=lambda p: p.relative_to(ROOT / "benchmarks").as_posix())
 def test_benchmarks_are_a_package_that_edits_no_path_and_imports_nothing_private_of_the_library(path):
     """``python -m benchmarks.bench_x``: siblings come as ``benchmarks.<module>``, never through ``sys.path``;
     of the library packages only public modules and names are imported."""
@@ -182,7 +209,8 @@ def test_wheel_holds_the_four_packages_and_the_trained_skills(wheel):
     shipped = {p.relative_to(ROOT).as_posix() for p in (ROOT / "skills" / "trained").rglob("*")
                if p.suffix in (".npz", ".json")}
     assert shipped and shipped <= set(names)
-    assert {"skillworks/sweep/__init__.py", "skillworks/experiments/hallway.py", "skills/trained/__init__.py"} <= set(names)
+    assert {"skillworks/sweep/__init__.py", "skillworks/tasks/hallway/experiment.py",
+            "skills/trained/__init__.py"} <= set(names)
     entry = next(n for n in names if n.endswith(".dist-info/entry_points.txt"))
     assert "skillworks = skillworks.cli:main" in zipfile.ZipFile(wheel).read(entry).decode()
 
@@ -205,9 +233,9 @@ def test_installed_wheel_finds_its_skills_and_has_no_benchmarks(wheel, tmp_path)
     subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "--no-index", "-q", "--target", str(site),
                     str(wheel)], check=True)
     env = {**os.environ, "PYTHONPATH": str(site)}
-    code = ("import skills.hallway, skills.kitchen, skillworks; "
+    code = ("import skillworks.tasks.hallway.skills, skillworks.tasks.kitchen.skills, skillworks; "
             f"assert skillworks.__file__.startswith({str(site)!r}); "
-            "print(len(skills.hallway.load_hallway_skills('dmp')[0]))")
+            "print(len(skillworks.tasks.hallway.skills.load_hallway_skills('dmp')[0]))")
     out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True)
     assert out.returncode == 0 and out.stdout.strip() == "8", out.stderr
     out = subprocess.run([sys.executable, "-m", "skillworks.cli", "bench"], cwd=tmp_path, env=env,

@@ -13,7 +13,7 @@ from options.execution import RunawayOptionError
 from options.intra import IntraOptionQLearning
 from options.learners import SARSA, QLearning
 from options.option import TabularOption
-from skillworks.experiments.hallway import GOALS, HallwayConfig, learning_runs, make_options, run
+from skillworks.tasks.hallway.experiment import GOALS, HallwayConfig, learning_runs, make_options, run
 from worlds.grid import GridWorld
 from worlds.layout import Layout
 from worlds.layouts import START

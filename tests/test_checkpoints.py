@@ -150,7 +150,7 @@ def test_tabular_learners_act_identically_after_load(tmp_path, cls_name):
 
 
 def test_intra_option_q_acts_identically_after_load(tmp_path):
-    from options.hallway import hallway_options
+    from options.room_options import hallway_options
     from options.intra import IntraOptionQLearning
     from options.models import primitive_options
     from worlds.layouts import FOUR_ROOMS
@@ -302,7 +302,7 @@ def test_tabular_option_critic_samples_identically_after_load(tmp_path):
 
 
 def test_intra_option_q_samples_identically_after_load(tmp_path):
-    from options.hallway import hallway_options
+    from options.room_options import hallway_options
     from options.intra import IntraOptionQLearning
     from options.models import primitive_options
     from worlds.layouts import FOUR_ROOMS

@@ -83,7 +83,7 @@ def test_import_error_inside_a_command_is_not_hidden(tmp_path, monkeypatch):
 
 
 def test_subcommand_delegates_argv_to_the_module_main(monkeypatch):
-    import skillworks.experiments.hallway as hallway
+    import skillworks.tasks.hallway.experiment as hallway
 
     seen = {}
 

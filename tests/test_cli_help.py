@@ -18,7 +18,10 @@ import pytest
 
 from skillworks import bench, cli, render
 from skillworks.commands import negated_help, parse, plain_text
-from skillworks.experiments import ablations, course, hallway, hallway_continuous, kitchen, option_critic
+from skillworks.experiments import ablations, course, option_critic
+from skillworks.tasks.hallway import experiment as hallway
+from skillworks.tasks.hallway import continuous as hallway_continuous
+from skillworks.tasks.kitchen import experiment as kitchen
 from skillworks.experiments import option_learning
 from skillworks.sweep import cli as sweep_cli
 

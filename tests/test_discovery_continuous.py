@@ -8,10 +8,9 @@ import numpy as np
 import pytest
 
 from options.graph import transition_graph
-from skillworks.experiments.discovery_continuous import (DiscoveryContinuousConfig, cell_moves, discover_subgoals,
+from benchmarks.experiments.discovery_continuous import (DiscoveryContinuousConfig, cell_moves, discover_subgoals,
                                                          flat_options, goal_cells, goal_option, goal_set, learn_goal,
-                                                         run,
-                                                         run_skill, sample, subgoal_structure, train_skills)
+                                                         run, run_skill, sample, subgoal_structure, train_skills)
 from worlds import physics
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layouts import FOUR_ROOMS as L

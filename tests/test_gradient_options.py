@@ -7,7 +7,7 @@ import pytest
 from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient, SoftmaxOptionPolicy, policy_values
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.models import TabularMDP, option_models, primitive_options, smdp_value_iteration
 from options.core.transition import Transition
 from options.core.values import TD0, Linear, MonteCarlo, Tabular, discounted_returns

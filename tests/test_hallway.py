@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from skillworks.experiments.hallway import HallwayConfig, learning_run, planning, run
+from skillworks.tasks.hallway.experiment import HallwayConfig, learning_run, planning, run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -57,7 +57,7 @@ def test_bad_config_is_refused_before_running():
 
 @pytest.mark.slow
 def test_same_seed_same_curves_in_fresh_processes_any_hashseed(tmp_path):
-    code = ("import sys; from skillworks.experiments.hallway import HallwayConfig, run; "
+    code = ("import sys; from skillworks.tasks.hallway.experiment import HallwayConfig, run; "
             "run(HallwayConfig(seeds=2, episodes=10, workers=2, planning=False), sys.argv[1], progress=False)")
     outputs = []
     for i, hashseed in enumerate(("0", "4242")):

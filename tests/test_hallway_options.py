@@ -6,7 +6,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from options.hallway import dead_end_rooms, entering_options, hallway_options
+from options.room_options import dead_end_rooms, entering_options, hallway_options
 from options.models import TabularMDP, option_models, smdp_value_iteration
 from worlds.grid import slip_model, successor_table
 from worlds.layout import Layout

@@ -10,10 +10,11 @@ import pytest
 from options.execution import run_option
 from options.option import InitiationError
 from options.regions import hallway_regions
-from skills.hallway import load_hallway_skills, velocity_skill
-from skillworks.experiments.hallway_continuous import ContinuousConfig, learn_and_evaluate, make_options
-from skillworks.experiments.hallway_skills import (DiskBatch, option_geometry, population_policy, rollout_batch,
-                                                   sample_starts, train_skill)
+from skillworks.tasks.hallway.skills import load_hallway_skills
+from skills.velocity import velocity_skill
+from skillworks.tasks.hallway.continuous import ContinuousConfig, learn_and_evaluate, make_options
+from skillworks.tasks.hallway.skill_training import (DiskBatch, option_geometry, population_policy, rollout_batch,
+                                                     sample_starts, train_skill)
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layouts import FOUR_ROOMS as L
 from worlds.physics import cell_center
@@ -139,7 +140,7 @@ def test_one_dmp_parameterised_by_each_option_reaches_each_target():
     """WithSettings: a single DMP, its goal set by the option that runs it, serves both options of room 0."""
     from options.option import Option
     from skills.dmp import DMP
-    from skills.hallway import VelocityCommand, WithSettings
+    from skills.velocity import VelocityCommand, WithSettings
 
     dmp = DMP(2, n_basis=8, duration=3.0, dt=0.1, kp=3.0, kd=1.0, feedforward=0.0)
     env = FourRoomsEnv()

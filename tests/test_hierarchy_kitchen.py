@@ -9,11 +9,11 @@ import pytest
 
 from options.core import checkpoint
 from options.execution import run_option
-from options.kitchen import (TIME_LIMITS, BlockStatus, HeldBlock, KitchenView, clear_counter, kitchen_options,
-                             kitchen_world)
+from skillworks.tasks.kitchen.options import (TIME_LIMITS, BlockStatus, HeldBlock, KitchenView, clear_counter,
+                                              kitchen_options, kitchen_world)
 from options.option import InitiationError
-from skills.kitchen import SKILL_SETS, Approach, Carry, Router, load_skill, load_skills, make_skill
-from skillworks.experiments.kitchen import evaluate_skill, main
+from skillworks.tasks.kitchen.skills import SKILL_SETS, Approach, Carry, Router, load_skill, load_skills, make_skill
+from skillworks.tasks.kitchen.experiment import evaluate_skill, main
 from worlds.kitchen import KITCHEN, KitchenEnv
 
 SINK, SHELF, BIN = (1, 1), (1, 10), (8, 1)  # one cell inside each default target region
@@ -167,7 +167,7 @@ def test_experiment_writes_its_run_folder(tmp_path):
 
 @pytest.mark.parametrize("learner", ["smdp_q", "pg"])
 def test_high_level_learners_run_over_the_options(kit, learner):
-    from skillworks.experiments.kitchen import KitchenConfig, learn_high_level
+    from skillworks.tasks.kitchen.experiment import KitchenConfig, learn_high_level
 
     _, skills, _, _ = kit
     cfg = KitchenConfig(learner=learner, episodes=3, eval_every=3, eval_episodes=2, seeds=1)
@@ -183,7 +183,7 @@ def test_kitchen_options_env_passes_check_env_and_maskable_ppo_runs_on_it(kit):
     from gymnasium.utils.env_checker import check_env
     from sb3_contrib import MaskablePPO
 
-    from options.kitchen import high_level_env
+    from skillworks.tasks.kitchen.options import high_level_env
 
     _, skills, _, _ = kit
     env, status = high_level_env("grip", skills, max_episode_steps=120)

@@ -5,7 +5,7 @@ import functools
 import numpy as np
 import pytest
 
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.interruption import InterruptionRule, interruption_values, run_episode, run_with_interruption
 from options.models import TabularMDP, option_models, primitive_options, smdp_value_iteration
 from options.option import TabularOption

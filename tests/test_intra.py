@@ -6,7 +6,7 @@ import pytest
 from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
 from options.execution import run_option
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.intra import IntraOptionModelLearner, IntraOptionQLearning, SMDPModelLearner, StepSize
 from options.models import TabularMDP, option_models, primitive_options, smdp_value_iteration
 from options.option import Option, TabularOption
@@ -293,7 +293,7 @@ def test_same_numbers_in_a_new_process_with_any_pythonhashseed():
     import subprocess
     import sys
     from pathlib import Path
-    code = ("from options.intra import IntraOptionQLearning; from options.hallway import hallway_options;"
+    code = ("from options.intra import IntraOptionQLearning; from options.room_options import hallway_options;"
             "from options.gradient import OptionPolicyGradient; from options.core.values import MonteCarlo, Tabular;"
             "from worlds.grid import GridWorld; from worlds.layouts import FOUR_ROOMS;"
             "o = hallway_options(FOUR_ROOMS); env = GridWorld(start=None);"

@@ -15,9 +15,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import worlds  # noqa: F401  (registers the worlds)
-from options.kitchen_tasks import TaskView, order_high_level_env, order_world, rank_policy
+from skillworks.tasks.kitchen.order import TaskView, order_high_level_env, order_world, rank_policy
 from options.smdp import run_decisions
-from skills.kitchen import load_skills
+from skillworks.tasks.kitchen.skills import load_skills
 from worlds.kitchen import KITCHEN
 from worlds.kitchen_tasks import (BLOCKER_CELL, DOORWAY, HARD_TASKS, REGIONS, KitchenOrderEnv, KitchenTask,
                                   draw_targets, make_task, order_probability, target_draws)
@@ -293,7 +293,7 @@ def _obs(view, agent, blocks, held=0.0):
 
 
 def test_placed_status_on_hand_made_observations():
-    from options.kitchen_tasks import OrderStatus, PlacedStatus
+    from skillworks.tasks.kitchen.order import OrderStatus, PlacedStatus
 
     view = TaskView(order_world(3, 0))
     status = PlacedStatus(view)

@@ -7,7 +7,7 @@ from pathlib import Path
 import networkx as nx
 import pytest
 
-from options.hallway import dead_end_rooms
+from options.room_options import dead_end_rooms
 from worlds.layout_gen import RoomGridSpec, random_layout, random_layouts
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -7,7 +7,7 @@ import pytest
 import worlds  # noqa: F401  (registers the worlds)
 from options.core.checkpoint import CheckpointError
 from options.env import OptionsEnv
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.learners import SARSA, EpsilonGreedy, QLearning, Softmax, greedy
 from options.models import option_models, primitive_options, smdp_value_iteration, value_iteration
 from options.option import Option, TabularOption

@@ -1,4 +1,4 @@
-"""The model-based pendulum swing-up loop (skillworks.experiments.microdata).
+"""The model-based pendulum swing-up loop (benchmarks.experiments.microdata_pendulum).
 
 Truth: the world's own step (``PendulumEnv(continuous=True)``), hand-made angle sequences for
 the stopping rule, and exact reproduction from a seed.
@@ -11,7 +11,7 @@ import pytest
 
 from options.option import Option
 from skills.lqr import MPCConfig
-from skillworks.experiments import microdata as M
+from benchmarks.experiments import microdata_pendulum as M
 from worlds.pendulum import PendulumEnv
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from options.regions import hallway_regions
 from skills.dynamics import LinearGaussianModel, TransitionBuffer
-from skillworks.experiments.microdata_hallway import (MicrodataHallwayConfig, ModelMPCSkill, explore, fit_model,
+from benchmarks.experiments.microdata_hallway import (MicrodataHallwayConfig, ModelMPCSkill, explore, fit_model,
                                                       model_based_episodes, peer_episodes)
 from worlds import physics
 from worlds.four_rooms import FourRoomsEnv

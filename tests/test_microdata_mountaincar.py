@@ -1,4 +1,4 @@
-"""Model-based continuous mountain car (skillworks.experiments.microdata_mountaincar).
+"""Model-based continuous mountain car (benchmarks.experiments.microdata_mountaincar).
 
 Truth: Gymnasium's own ``MountainCarContinuous-v0`` step, its documented constants
 (``v' = v + 0.0015·u − 0.0025·cos 3x``), hand-made return sequences for the stopping rule,
@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from skills.dynamics import TransitionBuffer
-from skillworks.experiments import microdata_mountaincar as M
+from benchmarks.experiments import microdata_mountaincar as M
 
 ROOT = Path(__file__).resolve().parents[1]
 TRUE_THETA = np.array([1.0, 0.0015, -0.0025, 0.0])
@@ -149,7 +149,7 @@ def test_bad_arguments_raise():
 
 
 def test_a_seed_reproduces_the_run_in_a_new_process():
-    code = ("import json; from skillworks.experiments.microdata_mountaincar import mountaincar_model_based as f; "
+    code = ("import json; from benchmarks.experiments.microdata_mountaincar import mountaincar_model_based as f; "
             "r = f(4); print(json.dumps({'returns': r['returns'], 'lengths': r['lengths']}))")
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
     here = M.mountaincar_model_based(4)

@@ -4,7 +4,7 @@ import networkx as nx
 import numpy as np
 import pytest
 
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.models import (
     TabularMDP, expected_steps, iterations_to_accuracy, min_expected_steps, option_models, primitive_options,
     smdp_value_iteration, value_iteration,

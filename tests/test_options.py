@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from options.execution import RunawayOptionError, run_option
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.option import InitiationError, Option, TabularOption, initiation_mask
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS, START

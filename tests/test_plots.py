@@ -142,7 +142,7 @@ def test_plot_curves_saves_png(tmp_path):
 
 # --------------------------------------------------------------------------- value iteration
 def test_value_iteration_figure_has_a_colour_bar_and_titles():
-    from skillworks.experiments.hallway import HallwayConfig, planning_figure
+    from skillworks.tasks.hallway.experiment import HallwayConfig, planning_figure
 
     fig = planning_figure(HallwayConfig(seeds=1, episodes=2, workers=1))
     assert fig._suptitle is not None and "value iteration" in fig._suptitle.get_text().lower()

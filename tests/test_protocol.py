@@ -19,9 +19,9 @@ from options.core.checkpoint import CheckpointError
 from options.critic import TabularOptionCritic, TorchOptionCritic
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.intra import IntraOptionQLearning
-from options.kitchen_tasks import RankPosterior, order_model_env
+from skillworks.tasks.kitchen.rank_posterior import RankPosterior, order_model_env
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.models import primitive_options
 from options.core.protocol import STATS_KEYS, Budget, registered
@@ -102,7 +102,7 @@ CASES: dict[str, Case] = {
                                  mask_size=2),
 }
 
-CASES["options.kitchen_tasks.RankPosterior"] = Case(lambda env: RankPosterior(3, env.option_names, seed=1),
+CASES["skillworks.tasks.kitchen.rank_posterior.RankPosterior"] = Case(lambda env: RankPosterior(3, env.option_names, seed=1),
                                                     lambda: order_model_env(make_task(3, 1, 0)), mask_size=12)
 
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from options.core import checkpoint
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.option import InitiationError, Option
 from options.regions import (
     EVERYWHERE, NOWHERE, LogisticRegion, RegionError, at_hallway, hallway_regions, in_box, in_cells, in_room,

@@ -130,7 +130,7 @@ def test_unsafe_sweep_name_is_refused():
 # --------------------------------------------------------------------------- 4. whole tables
 
 def test_torn_planning_table_is_rewritten_whole_on_resume(tmp_path):
-    from skillworks.experiments.hallway import HallwayConfig, run
+    from skillworks.tasks.hallway.experiment import HallwayConfig, run
 
     config = HallwayConfig(goals=("G1",), option_sets=("H",), seeds=1, episodes=2, workers=1, plots=False)
     run(config, tmp_path, progress=False)
@@ -166,7 +166,7 @@ def test_unregistered_example_is_refused_before_any_import(tmp_path, capsys):
 
 
 def test_registered_and_explicit_examples_resolve():
-    from skillworks.experiments.hallway import HallwayConfig
+    from skillworks.tasks.hallway.experiment import HallwayConfig
     from skillworks.sweep.spec import EXPERIMENTS, register_experiment, resolve_example
 
     assert resolve_example("hallway")[1] is HallwayConfig
@@ -190,7 +190,7 @@ def test_negative_or_non_int_seeds_are_refused(seeds):
 def test_negative_seed_flags_and_config_seeds_are_refused(tmp_path, capsys):
     from skillworks.experiments.ablations import PredictionConfig
     from skillworks.experiments.course import CourseConfig
-    from skillworks.experiments.hallway import HallwayConfig
+    from skillworks.tasks.hallway.experiment import HallwayConfig
     from skillworks.experiments.option_critic import TransferConfig
 
     for cls in (HallwayConfig, PredictionConfig, CourseConfig, TransferConfig):

@@ -8,7 +8,7 @@ from scipy.linalg import expm
 
 from options.core import checkpoint
 from options.option import Option
-from skills.hallway import demonstration
+from skillworks.tasks.hallway.skills import demonstration
 from skills.seds import SEDS
 
 GOAL = np.array([6.5, 9.5])
@@ -307,8 +307,8 @@ def test_bad_parameters_states_and_mixtures_raise():
 
 # ------------------------------------------------------------------ the hallway experiment
 def test_hallway_starts_lie_where_they_are_meant_to():
-    from skillworks.experiments.seds_hallway import (JITTER, SedsHallwayConfig, door_starts, fit_skills,
-                                                     hallway_demonstrations, room_starts)
+    from skillworks.tasks.hallway.seds import (JITTER, SedsHallwayConfig, door_starts, fit_skills,
+                                               hallway_demonstrations, room_starts)
     from worlds import physics
     from worlds.layouts import FOUR_ROOMS
 
@@ -335,7 +335,7 @@ def test_hallway_starts_lie_where_they_are_meant_to():
 
 
 def test_the_hallway_comparison_runs_and_checks_its_config():
-    from skillworks.experiments.seds_hallway import SedsHallwayConfig, run
+    from skillworks.tasks.hallway.seds import SedsHallwayConfig, run
 
     out = run(SedsHallwayConfig(seeds=1, options=(0, 5), heldout_starts=3, far_starts=3))
     assert (out["heldout_starts"], out["far_starts"], out["door_starts"]) == (6, 6, 6)

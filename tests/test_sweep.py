@@ -183,7 +183,7 @@ def test_seeds_have_one_meaning_and_other_spellings_say_what_to_write(patch, mes
 
 
 def test_each_cell_runs_one_seed_of_the_sweep():
-    from skillworks.experiments.hallway import HallwayConfig
+    from skillworks.tasks.hallway.experiment import HallwayConfig
 
     data = {"example": "hallway", "seeds": [3, 5], "base": {"episodes": 7}, "variants": {"A": {"option_sets": ["A"]}}}
     configs = SweepSpec.from_dict(data).configs()
@@ -386,7 +386,7 @@ def test_worker_on_a_node_without_the_sweep_folder_ships_files_back(tmp_path):
 
 def test_real_hallway_suite_runs_and_matches_direct_calls(tmp_path):
     from skillworks.experiments.ablations import hallway, suite
-    from skillworks.experiments.hallway import HallwayConfig
+    from skillworks.tasks.hallway.experiment import HallwayConfig
 
     data = suite("hallway-options", seeds=2).to_dict()
     data["base"] = {**data["base"], "episodes": 15}
@@ -461,7 +461,7 @@ def test_worker_process_that_dies_is_recorded_and_the_pool_restarts(tmp_path, re
 @pytest.mark.slow
 def test_kitchen_suite_runs_and_matches_a_direct_call(tmp_path):
     from skillworks.experiments.ablations import kitchen, suite
-    from skillworks.experiments.kitchen import KitchenConfig
+    from skillworks.tasks.kitchen.experiment import KitchenConfig
 
     tiny = {"episodes": 4, "eval_every": 2, "eval_episodes": 2, "heldout_starts": 2, "max_episode_steps": 100}
     data = suite("kitchen-skills", seeds=1).to_dict()
@@ -547,12 +547,13 @@ def test_print_names_the_copy_afresh_and_a_file_may_not_take_a_suites_name(tmp_p
 
 
 def test_a_registered_function_from_no_importable_module_is_a_config_error(monkeypatch):
+    from skillworks.registry import Experiment
     from skillworks.sweep import spec as spec_module
 
     def run(config, run_dir=None):
         return {}
 
     run.__module__ = None                                  # as for a function defined in an exec'd block
-    monkeypatch.setitem(spec_module.EXPERIMENTS, "from-a-doc-block", run)
+    monkeypatch.setitem(spec_module.EXPERIMENTS, "from-a-doc-block", Experiment(run))
     with pytest.raises(SweepConfigError, match="not defined in an importable module"):
         resolve_example("from-a-doc-block")

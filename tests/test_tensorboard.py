@@ -13,8 +13,8 @@ from skillworks.runs import TENSORBOARD_MISSING, CsvLog, RunFolder, tensorboard_
 pytest.importorskip("tensorboard")
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator  # noqa: E402
 
-from skillworks.experiments import hallway  # noqa: E402
-from skillworks.experiments.hallway import HallwayConfig  # noqa: E402
+from skillworks.tasks.hallway import experiment as hallway
+from skillworks.tasks.hallway.experiment import HallwayConfig  # noqa: E402
 
 TINY_HALLWAY = dict(seeds=1, episodes=5, planning=False, plots=False, workers=1)
 
@@ -145,7 +145,7 @@ def test_option_critic_writes_events(tmp_path):
 
 
 def test_continuous_hallway_writes_events(tmp_path):
-    from skillworks.experiments.hallway_continuous import ContinuousConfig, run
+    from skillworks.tasks.hallway.continuous import ContinuousConfig, run
 
     run(ContinuousConfig(seeds=1, episodes=2, eval_episodes=1, learners=("smdp_q",), gif=False,
                          heldout_starts=2, max_episode_steps=100), tmp_path / "r", progress=False)
@@ -153,7 +153,7 @@ def test_continuous_hallway_writes_events(tmp_path):
 
 
 def test_kitchen_writes_events(tmp_path):
-    from skillworks.experiments.kitchen import KitchenConfig, run
+    from skillworks.tasks.kitchen.experiment import KitchenConfig, run
 
     run(KitchenConfig(mode="push", seeds=1, gif=False, episodes=4, eval_every=2, eval_episodes=2,
                       heldout_starts=2, max_episode_steps=100), tmp_path / "r", progress=False)
@@ -204,7 +204,9 @@ def test_every_experiment_command_has_the_flag():
     import dataclasses
 
     from skillworks.commands import Command
-    from skillworks.experiments import course, hallway_continuous, kitchen, option_critic, option_learning
+    from skillworks.experiments import course, option_critic, option_learning
+    from skillworks.tasks.hallway import continuous as hallway_continuous
+    from skillworks.tasks.kitchen import experiment as kitchen
 
     commands = [hallway.HallwayCommand, hallway_continuous.ContinuousCommand, kitchen.KitchenCommand,
                 option_critic.TransferCommand, option_learning.OptionLearningCommand, course.CourseCommand]

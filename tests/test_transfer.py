@@ -11,14 +11,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from options.kitchen_tasks import (OrderStatus, PlacedStatus, RankPosterior, TaskView, decode_order_state,
-                                   order_high_level_env, order_model_env, order_plan, order_world, plan_policy,
-                                   rank_policy)
+from skillworks.tasks.kitchen.order import (OrderStatus, PlacedStatus, TaskView, decode_order_state,
+                                            order_high_level_env, order_plan, order_world, plan_policy, rank_policy)
+from skillworks.tasks.kitchen.rank_posterior import RankPosterior, order_model_env
 from options.smdp import run_decisions
-from skills.kitchen import load_skills
-from skillworks.experiments import kitchen_transfer
-from skillworks.experiments.kitchen_transfer import (SkillLibrary, TransferConfig, greedy_order_success, run,
-                                                     smoke_config, transfer_run)
+from skillworks.tasks.kitchen.skills import load_skills
+from benchmarks.experiments import (kitchen_transfer)
+from benchmarks.experiments.kitchen_transfer import (SkillLibrary, TransferConfig, greedy_order_success, run, smoke_config,
+                                                     transfer_run)
 from worlds.kitchen_tasks import REGIONS, KitchenTask, make_task, target_draws
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -213,7 +213,7 @@ def test_transfer_loads_the_skills_once_and_learns(monkeypatch):
     assert res["pipeline_steps"][0] > res["skill_steps"]
 
 
-_PROBE = ("import json; from skillworks.experiments.kitchen_transfer import SkillLibrary, smoke_config, "
+_PROBE = ("import json; from benchmarks.experiments.kitchen_transfer import SkillLibrary, smoke_config, "
           "transfer_run; r = transfer_run((smoke_config(episodes=2, heldout_episodes=1), 0, 3, "
           "SkillLibrary().params)); print(json.dumps([r['curve'], r['learn_steps'], r['heldout']]))")
 

@@ -1,7 +1,7 @@
 """The picture of option discovery in the continuous four rooms: sampled cells, discovered subgoals, skill paths.
 
 ``python docs/img/make_subgoals_continuous_plot.py [--replot]`` (about 10 s) runs the sampling, discovery
-and skill training of :mod:`skillworks.experiments.discovery_continuous` (default configuration, seed 0),
+and skill training of :mod:`benchmarks.experiments.discovery_continuous` (default configuration, seed 0),
 runs every trained skill once from a held-out start (its region's cell farthest from the subgoal), writes
 the graph, the regions, the subgoals and the trajectories to ``discovered_subgoals_continuous.json`` and
 draws ``discovered_subgoals_continuous.png``: walls in grey, the sampled graph's cells (dots) and edges,
@@ -26,8 +26,8 @@ import numpy as np  # noqa: E402
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parents[1]))
 
-from skillworks.experiments.discovery_continuous import (DiscoveryContinuousConfig, discover_subgoals,  # noqa: E402
-                                                         run_skill, sample, subgoal_structure, train_skills)
+from benchmarks.experiments.discovery_continuous import (DiscoveryContinuousConfig, discover_subgoals,  # noqa: E402
+                                                        run_skill, sample, subgoal_structure, train_skills)
 from worlds import physics  # noqa: E402
 from worlds.four_rooms import FourRoomsEnv  # noqa: E402
 from worlds.layouts import FOUR_ROOMS  # noqa: E402

@@ -7,7 +7,7 @@ based on betweenness") whose options may start only within ``RADIUS`` expected s
 (1999) and on :func:`worlds.layout_gen.random_layout` seed ``LAYOUT_SEED``, writes the maps, the subgoal
 cells, the cells where some option may start and the dead-end rooms to ``discovered_subgoals_grid.json``,
 and draws ``discovered_subgoals_grid.png`` from that file: walls black, subgoals red dots, the
-initiation cells as small blue squares, dead-end rooms (one door, :func:`options.hallway.dead_end_rooms`) tinted
+initiation cells as small blue squares, dead-end rooms (one door, :func:`options.room_options.dead_end_rooms`) tinted
 orange.  ``--replot`` redraws from the saved JSON without discovering anything.
 """
 
@@ -29,7 +29,7 @@ sys.path.insert(0, str(HERE.parents[1]))
 from benchmarks.bench_discovery import HEADLINE, RADIUS  # noqa: E402
 from options.discovery import discover  # noqa: E402
 from options.graph import bottlenecks, transition_graph  # noqa: E402
-from options.hallway import dead_end_rooms  # noqa: E402
+from options.room_options import dead_end_rooms  # noqa: E402
 from worlds.grid import slip_model, successor_table  # noqa: E402
 from worlds.layout import Layout  # noqa: E402
 from worlds.layout_gen import random_layout  # noqa: E402

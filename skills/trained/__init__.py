@@ -1,7 +1,7 @@
 """The shipped trained skills: package data of ``skills.trained``, found with :mod:`importlib.resources`.
 
 ``kitchen_<mode>_<kind>.npz`` and ``kitchen_<mode>.json``
-    the kitchen skills' gains (:mod:`skills.kitchen`) and how they were trained;
+    the kitchen skills' gains (:mod:`skillworks.tasks.kitchen.skills`) and how they were trained;
 ``four_rooms/<kind>_<i>.npz`` and ``four_rooms/<kind>.json``
     the eight continuous hallway skills of the pymunk four rooms and their training record.
 

@@ -1,5 +1,7 @@
-"""Experiments: the set-ups behind the figures (each command's module has a ``main(argv)``).
+"""Experiments that belong to no task family (each command's module has a ``main(argv)``).
 
-``hallway`` (and ``hallway_continuous``, whose skills ``hallway_skills`` trains), ``kitchen``,
-``option_learning``, ``option_critic``, ``course``, and ``ablations`` (the built-in sweep suites).
+``option_learning`` and ``option_critic`` (option learners on the four rooms and their
+layouts), ``course`` (the course reproductions, with ``pendulum_natural``), and ``ablations``
+(the built-in sweep suites).  A family's experiment lives in its room (:mod:`skillworks.tasks`);
+every experiment is registered once, in :mod:`skillworks.registry`.
 """

@@ -18,12 +18,12 @@ Each cell runs one seed of the sweep (:mod:`skillworks.sweep.spec`: the cell's
 ``seeds`` field is 1); every cell writes TensorBoard events into its run folder unless
 ``--no-tensorboard``.
 
-``hallway-options`` and ``hallway-highlevel`` sweep :class:`skillworks.experiments.hallway.HallwayConfig`
+``hallway-options`` and ``hallway-highlevel`` sweep :class:`skillworks.tasks.hallway.experiment.HallwayConfig`
 through :func:`hallway`, which runs one seed of the replication's learning part and returns,
 per goal, the steps-per-episode curve (``steps_G1``) and its first/final values.
 ``hallway-estimators`` sweeps :class:`PredictionConfig` through :func:`prediction`: the
 shared estimators of :mod:`options.core.values` evaluating one policy over options, scored
-against its exact values. ``kitchen-skills`` sweeps :class:`skillworks.experiments.kitchen.KitchenConfig`
+against its exact values. ``kitchen-skills`` sweeps :class:`skillworks.tasks.kitchen.experiment.KitchenConfig`
 through :func:`kitchen` (greedy evaluation curves of the high level).
 """
 
@@ -50,11 +50,11 @@ from ..commands import UsageError, check_seed, command_main, doc_summary, parse
 from ..runs import CsvLog, RunFolder, RunFolderError
 from ..sweep import SweepConfigError, SweepSpec, load_spec
 from ..sweep.cli import SweepArgs, run_spec, with_seeds
-from .hallway import GOALS, HallwayConfig, curves, make_options
-from .hallway import run as run_hallway
+from skillworks.tasks.hallway.experiment import GOALS, HallwayConfig, curves, make_options
+from skillworks.tasks.hallway.experiment import run as run_hallway
 
 if TYPE_CHECKING:  # the sweep imports the kitchen experiment only when a kitchen sweep runs
-    import skillworks.experiments.kitchen
+    import skillworks.tasks.kitchen.experiment
 
 __all__ = ["SUITES", "PredictionConfig", "AblateArgs", "exact_policy_values", "hallway", "kitchen", "prediction",
            "suite", "copy_name", "main"]
@@ -178,7 +178,7 @@ def prediction(config: PredictionConfig, run_dir: str | os.PathLike | None = Non
     return {"final_rms_error": float(errors[-tail:].mean()), "rms_error": errors}
 
 
-def kitchen(config: skillworks.experiments.kitchen.KitchenConfig, run_dir: str | os.PathLike,
+def kitchen(config: skillworks.tasks.kitchen.experiment.KitchenConfig, run_dir: str | os.PathLike,
             progress: bool = False, *, tensorboard: bool = True) -> dict:
     """One sweep cell of the kitchen experiment: greedy evaluations of the high level as curves.
 
@@ -186,7 +186,7 @@ def kitchen(config: skillworks.experiments.kitchen.KitchenConfig, run_dir: str |
     seeds; the x axis is every ``eval_every`` episodes), their final values, the fraction
     cleared before learning, and the primitive steps spent on skills and on the high level.
     """
-    from .kitchen import run
+    from skillworks.tasks.kitchen.experiment import run
 
     summary = run(config, run_dir, progress=progress, tensorboard=tensorboard)
     rows = CsvLog(Path(run_dir) / "eval.csv").rows()

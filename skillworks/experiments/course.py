@@ -23,7 +23,7 @@ of ``metrics.csv`` and TensorBoard scalars ``task=<task>/metric=<metric>/value``
    baseline on the lecture pendulum: episodes until the last 20 returns average ≥ −740
    (:mod:`skillworks.experiments.pendulum_natural`).
 7. seds — SEDS and DMP hallway skills in the continuous four rooms from held-out, far and
-   door starts (:mod:`skillworks.experiments.seds_hallway`).
+   door starts (:mod:`skillworks.tasks.hallway.seds`).
 """
 
 from __future__ import annotations
@@ -55,8 +55,8 @@ from ..commands import Command, check_seed, doc_summary, experiment_main
 from ..runs import RunFolder, default_run_dir
 from .pendulum_natural import METHODS as NATURAL_METHODS
 from .pendulum_natural import pendulum_nac_vs_reinforce
-from .seds_hallway import SedsHallwayConfig
-from .seds_hallway import run as run_seds
+from skillworks.tasks.hallway.seds import SedsHallwayConfig
+from skillworks.tasks.hallway.seds import run as run_seds
 
 SEEDS = (1, 2, 3, 4, 5)
 
@@ -294,7 +294,7 @@ def natural_pendulum(seed: int = 0, seeds: int = 5, progress: bool = False) -> d
 
 
 def seds_hallway(seed: int = 0, seeds: int = 5, progress: bool = False) -> dict[str, Any]:
-    """The SEDS and DMP hallway skills' success fractions from held-out, far and door starts (:mod:`.seds_hallway`)."""
+    """The SEDS and DMP hallway skills' success fractions from held-out, far and door starts (:mod:`skillworks.tasks.hallway.seds`)."""
     out = run_seds(SedsHallwayConfig(seeds=seeds, seed=seed), progress=progress)
     return {k: v for k, v in out.items() if k.endswith(("_success", "_starts")) or k == "seds_fit_error_mean"}
 

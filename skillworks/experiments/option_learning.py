@@ -47,7 +47,7 @@ from tqdm.auto import tqdm
 
 from options.env import OptionsEnv
 from options.graph import discover_options
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.interruption import interruption_values
 from options.intra import IntraOptionQLearning
 from options.learners import QLearning

@@ -6,7 +6,7 @@ dataclass (found as the annotation of ``run``'s first parameter, else the module
 names the example, base overrides, the variants and the seeds::
 
     name = "my-hallway"            # optional: names the sweep (and its default folder runs/ablate-<name>-<time>)
-    example = "hallway"            # a registered experiment (EXPERIMENTS); or explicit "package.module:function"
+    example = "hallway"            # a registered experiment (skillworks.registry); or explicit "package.module:function"
     seeds = 10                     # the sweep's seeds: range(10); or an explicit list [0, 1, 7]
     seed_field = "seed"            # config field that receives the seed (default "seed")
     retries = 2                    # extra attempts for a run that raises (default 2)
@@ -22,7 +22,7 @@ names the example, base overrides, the variants and the seeds::
 Seeds have one meaning: the top-level ``seeds`` are the sweep's seeds, and each (variant,
 seed) cell runs exactly one of them — its config gets ``seed_field = <seed>`` and, when the
 config has its own ``seeds`` field (an ``int``: a count of runs, as
-:class:`~skillworks.experiments.hallway.HallwayConfig` has), ``seeds = 1``.  So ``seeds``
+:class:`~skillworks.tasks.hallway.experiment.HallwayConfig` has), ``seeds = 1``.  So ``seeds``
 (and the seed field) may not be set in ``[base]`` or in a variant: that is a
 :class:`SweepConfigError` saying to write ``seeds = N`` (or a list) at the top level.
 Ten seeds of a sweep are ten cells, each averaged over by the summary.
@@ -34,8 +34,8 @@ choices: the config's fields for an unknown key, the allowed values for a ``Lite
 override is charged to the section that holds it; a value the dataclass rejects in a merged
 config is charged to ``[base]`` when ``[base]`` alone is rejected the same way, else to the variant.
 
-What may run: ``example`` is either a name registered in :data:`EXPERIMENTS` (see
-:func:`register_experiment`) or the explicit form ``"package.module:function"`` — which
+What may run: ``example`` is either a name registered in :data:`skillworks.registry.EXPERIMENTS` (see
+:func:`~skillworks.registry.register_experiment`) or the explicit form ``"package.module:function"`` — which
 imports that module (running its top-level code) on purpose.  Anything else (a bare module
 name such as ``"this"``, ``"package.module"`` without ``:function``) is a
 :class:`SweepConfigError` naming the registered experiments, raised before any import.
@@ -67,40 +67,18 @@ from pathlib import Path
 from typing import Any
 from collections.abc import Callable
 
+from ..registry import EXPERIMENTS, NAME, TARGET, register_experiment
+
 __all__ = ["SweepConfigError", "SweepSpec", "EXPERIMENTS", "register_experiment", "load_spec", "resolve_example",
            "build_config", "check_overrides", "init_fields", "check_name", "section"]
 
-_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,63}")
 NAME_RULE = "1-64 characters of A-Z a-z 0-9 _ . + -, starting with a letter or digit"
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
-_TARGET = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*")
-
-EXPERIMENTS: dict[str, str | Callable[..., dict]] = {
-    "hallway": "skillworks.experiments.hallway:run",
-    "hallway_continuous": "skillworks.experiments.hallway_continuous:run",
-    "kitchen": "skillworks.experiments.kitchen:run",
-    "option_critic": "skillworks.experiments.option_critic:run",
-    "option_learning": "skillworks.experiments.option_learning:run",
-    "course": "skillworks.experiments.course:run",
-    "ablations.hallway": "skillworks.experiments.ablations:hallway",
-    "ablations.prediction": "skillworks.experiments.ablations:prediction",
-    "ablations.kitchen": "skillworks.experiments.ablations:kitchen",
-}
-"""Registered experiments a sweep file may name: name → ``"module:function"`` (imported when used) or the callable."""
-
-
-def register_experiment(name: str, run: str | Callable[..., dict]) -> None:
-    """Register ``run`` (a ``"module:function"`` string or a callable ``run(config, run_dir) -> dict``) as ``name``."""
-    check_name("experiment name", name)
-    if not (callable(run) or (isinstance(run, str) and _TARGET.fullmatch(run))):
-        raise SweepConfigError(f"register_experiment({name!r}): run must be a callable or 'module:function', "
-                               f"got {run!r}")
-    EXPERIMENTS[name] = run
 
 
 def check_name(what: str, name: Any) -> str:
     """``name`` if it is a safe identifier (:data:`NAME_RULE`), else a SweepConfigError naming ``what``."""
-    if not isinstance(name, str) or not _NAME.fullmatch(name):
+    if not isinstance(name, str) or not NAME.fullmatch(name):
         raise SweepConfigError(f"{what} {name!r} is not allowed: use {NAME_RULE} "
                                "(no whitespace or control characters; it names a folder)")
     return name
@@ -120,7 +98,7 @@ class SweepConfigError(ValueError):
 
 def check_example(name: Any, where: str = "example") -> str:
     """``name`` if it may run (registered, or explicit ``module:function``); else SweepConfigError — no import."""
-    if isinstance(name, str) and (name in EXPERIMENTS or _TARGET.fullmatch(name)):
+    if isinstance(name, str) and (name in EXPERIMENTS or TARGET.fullmatch(name)):
         return name
     raise SweepConfigError(f"{where} {name!r} is not allowed: name a registered experiment "
                            f"({', '.join(sorted(EXPERIMENTS))}) or give 'package.module:function' explicitly")
@@ -128,7 +106,8 @@ def check_example(name: Any, where: str = "example") -> str:
 
 def resolve_example(name: str) -> tuple[Callable[..., dict], type]:
     """``(run, ConfigClass)`` of an example: a registered name (:data:`EXPERIMENTS`) or ``"pkg.mod:fn"``."""
-    target = EXPERIMENTS.get(check_example(name), name)
+    entry = EXPERIMENTS.get(check_example(name))
+    target = name if entry is None else entry.run
     if callable(target):
         run = target
         func_name = getattr(run, "__name__", "run")

@@ -1,7 +1,7 @@
 """Skill transfer across the kitchen family: skills trained once, new tasks learned at the high level only.
 
-The skills are the shipped kitchen skills (:mod:`skills.kitchen`, gains tuned by ES on
-the 3-block kitchen, :func:`skillworks.experiments.kitchen.training_info` records the
+The skills are the shipped kitchen skills (:mod:`skillworks.tasks.kitchen.skills`, gains tuned by ES on
+the 3-block kitchen, :func:`skillworks.tasks.kitchen.experiment.training_info` records the
 ``skill_steps`` primitive steps that cost).  Their gains are read from disk once
 (:class:`SkillLibrary`) and bound to each task's world.  The tasks,
 :data:`~worlds.kitchen_tasks.HARD_TASKS` by default, are tasks of the family
@@ -9,8 +9,8 @@ the 3-block kitchen, :func:`skillworks.experiments.kitchen.training_info` record
 (``task_seed``), new targets and dish cells every episode.  Per task and seed:
 
 * **random**: a uniform choice among the options the initiation masks allow, at every decision;
-* **transfer** (ours): :class:`options.kitchen_tasks.RankPosterior` on the
-  :class:`~options.kitchen_tasks.OrderStatus` abstraction over the transferred skills for
+* **transfer** (ours): :class:`skillworks.tasks.kitchen.rank_posterior.RankPosterior` on the
+  :class:`~skillworks.tasks.kitchen.order.OrderStatus` abstraction over the transferred skills for
   ``episodes`` high-level episodes.  After every episode (a checkpoint) its greedy success is
   computed exactly in the rule model, over all target draws
   (:func:`greedy_order_success`); *episodes to 0.9* is the first checkpoint
@@ -37,11 +37,12 @@ from typing import Any
 
 import numpy as np
 
-from options.kitchen_tasks import RankPosterior, order_high_level_env, order_world
+from skillworks.tasks.kitchen.rank_posterior import RankPosterior
+from skillworks.tasks.kitchen.order import order_high_level_env, order_world
 from options.smdp import run_decisions
-from skills.kitchen import SKILL_SETS, load_skills, make_skill
+from skillworks.tasks.kitchen.skills import SKILL_SETS, load_skills, make_skill
 from skillworks.baselines import flat_success, matched_budget
-from skillworks.experiments.kitchen import training_info
+from skillworks.tasks.kitchen.experiment import training_info
 from skillworks.processes import pool_map
 from worlds.kitchen_tasks import DISHES, HARD_TASKS, KitchenOrderEnv, KitchenTask, make_task, target_draws
 
@@ -106,7 +107,7 @@ class SkillLibrary:
     """The shipped ``grip`` skills' gains, read from disk once, bound to any kitchen task's world.
 
     ``loads`` counts the reads (1 after construction); :meth:`skills` builds the skills of a
-    world from the gains in memory (:func:`skills.kitchen.make_skill`).
+    world from the gains in memory (:func:`skillworks.tasks.kitchen.skills.make_skill`).
     """
 
     def __init__(self, directory: Any = None):

@@ -19,7 +19,7 @@ Run ``skillworks hallway`` (``--help`` for the flags).  Two parts:
 Everything goes into a run folder: ``config.json``, ``metrics.csv`` (one row
 per episode, appended run by run), ``planning.csv``, ``learning_G1.png``,
 ``learning_G2.png``, ``value_iteration.png`` and ``summary.md``.
-``--world continuous`` runs :mod:`skillworks.experiments.hallway_continuous` instead.
+``--world continuous`` runs :mod:`skillworks.tasks.hallway.continuous` instead.
 """
 
 from __future__ import annotations
@@ -39,7 +39,7 @@ from tqdm.auto import tqdm
 from options.batched_learners import BatchedConfig, TabularRun, learn_runs
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
-from options.hallway import hallway_options
+from options.room_options import hallway_options
 from options.learners import SARSA, QLearning
 from options.models import (
     TabularMDP, expected_steps, iterations_to_accuracy, min_expected_steps, option_models, primitive_options,
@@ -48,10 +48,10 @@ from options.models import (
 from worlds.grid import GridWorld
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
-from ..commands import Command, check_ranges, doc_summary, experiment_main
-from ..plots import plot_curves, summary_table
-from ..processes import process_pool
-from ..runs import CsvLog, RunFolder, default_run_dir
+from skillworks.commands import Command, check_ranges, doc_summary, experiment_main
+from skillworks.plots import plot_curves, summary_table
+from skillworks.processes import process_pool
+from skillworks.runs import CsvLog, RunFolder, default_run_dir
 
 GOALS = {"G1": G1, "G2": G2}
 OPTION_SETS = ("A", "H", "A+H")
@@ -371,7 +371,7 @@ def main(argv: list[str] | None = None) -> int:
     pre.add_argument("--world", default="grid")
     known, _ = pre.parse_known_args(argv)
     if known.world == "continuous":
-        from .hallway_continuous import main as continuous_main
+        from skillworks.tasks.hallway.continuous import main as continuous_main
         return continuous_main(argv)
     return experiment_main("hallway", HallwayCommand, run, argv, doc_summary(__doc__))
 

@@ -58,8 +58,8 @@ from scipy.sparse import csr_matrix
 from worlds.kitchen import obs_layout
 from worlds.layout import Layout
 
-from . import trained
-from .base import Skill
+from skills import trained
+from skills.base import Skill
 
 __all__ = ["Router", "KitchenSkill", "Approach", "Grasp", "Carry", "Place", "PushApproach", "Push",
            "SKILL_CLASSES", "SKILL_SETS", "obs_layout", "load_skill", "make_skill", "trained_kinds",

@@ -1,10 +1,10 @@
 """Training the continuous hallway skills: a whole population of disks in one pymunk space.
 
-The skills of :mod:`skillworks.experiments.hallway_continuous` (one per room and hallway of
+The skills of :mod:`skillworks.tasks.hallway.continuous` (one per room and hallway of
 that room) are trained here:
 
 * ``dmp``: a 2-D :class:`~skills.dmp.DMP` imitated from planner paths
-  (:func:`skills.hallway.imitated_dmp`), then refined by CEM on reaching its hallway from
+  (:func:`skillworks.tasks.hallway.skills.imitated_dmp`), then refined by CEM on reaching its hallway from
   start states sampled afresh each generation in the room (the refinement is kept only if
   it scores better on validation starts); it tracks its desired trajectory with
   ``a·v_max = k_p·(y_d − p) + ẏ_d``;
@@ -16,16 +16,15 @@ pymunk space that do not collide with each other, built from the same
 :mod:`worlds.physics` pieces as :class:`~worlds.four_rooms.FourRoomsEnv`.  Every skill's
 success rate (reaching its hallway before leaving the room or its time limit) is measured
 from held-out start states.  :func:`train_skills` saves them to a folder of the caller's
-(the run folder): :func:`skills.hallway.load_hallway_skills` reads such a folder back.
+(the run folder): :func:`skillworks.tasks.hallway.skills.load_hallway_skills` reads such a folder back.
 """
 
 from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 import numpy as np
 import pymunk
@@ -33,18 +32,28 @@ from tqdm.auto import tqdm
 
 from options.regions import at_hallway, hallway_regions, in_cells
 from skills.dmp import DMP
-from skills.hallway import DT, MAX_SPEED, clip_disk_batch, imitated_dmp, skill_file
+from skillworks.tasks.hallway.skills import DT, imitated_dmp, skill_file
+from skills.velocity import MAX_SPEED, clip_disk_batch
 from skills.optimizers import CEM, maximize
 from skills.policies import StableLinearPolicy
 from worlds import physics
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS
 
-if TYPE_CHECKING:
-    from .hallway_continuous import ContinuousConfig
+__all__ = ["TrainingSettings", "DiskBatch", "rollout_batch", "sample_starts", "population_policy", "option_geometry",
+           "success_rate", "train_skill", "train_skills"]
 
-__all__ = ["DiskBatch", "rollout_batch", "sample_starts", "population_policy", "option_geometry", "success_rate",
-           "train_skill", "train_skills"]
+
+class TrainingSettings(Protocol):
+    """What skill training reads of a configuration (:class:`~skillworks.tasks.hallway.continuous.ContinuousConfig`)."""
+
+    skills: str
+    seed: int
+    time_limit: int
+    train_starts: int
+    heldout_starts: int
+    es_generations: int
+    es_popsize: int
 
 SUBSTEPS, RADIUS = 10, 0.25
 """Physics substeps per step and the disk's radius, as in :class:`~worlds.four_rooms.FourRoomsEnv`."""
@@ -173,7 +182,7 @@ def success_rate(layout: Layout, skill, index: int, n: int, time_limit: int, rng
     return float(success.mean())
 
 
-def train_skill(layout: Layout, kind: str, index: int, config: ContinuousConfig, rng: np.random.Generator):
+def train_skill(layout: Layout, kind: str, index: int, config: TrainingSettings, rng: np.random.Generator):
     """Build (imitate or initialise) and CEM-refine skill ``index``; return it with its training record."""
     room, target, doors, hit, away = option_geometry(layout, index)
     goal = np.array(physics.cell_center(layout, target))
@@ -214,12 +223,12 @@ def train_skill(layout: Layout, kind: str, index: int, config: ContinuousConfig,
                    "training_steps": used[0]}
 
 
-def train_skills(config: ContinuousConfig, layout: Layout = FOUR_ROOMS, directory: str | os.PathLike | None = None,
+def train_skills(config: TrainingSettings, layout: Layout = FOUR_ROOMS, directory: str | os.PathLike | None = None,
                  progress: bool = True) -> tuple[list, list[dict]]:
     """Train the eight skills of ``config.skills``, measure them on held-out starts, save them to ``directory``.
 
     ``directory`` (``None``: not saved) gets ``<kind>_<i>.npz`` and ``<kind>.json``, the layout
-    :func:`skills.hallway.load_hallway_skills` reads.
+    :func:`skillworks.tasks.hallway.skills.load_hallway_skills` reads.
     """
     rng = np.random.default_rng(config.seed)
     n = len(hallway_regions(layout))
@@ -236,8 +245,7 @@ def train_skills(config: ContinuousConfig, layout: Layout = FOUR_ROOMS, director
         for i, s in enumerate(skills):
             s.save(directory / skill_file(config.skills, i))
         meta = {"kind": config.skills, "training_steps": int(sum(r["training_steps"] for r in records)),
-                "skills": records, "config": {k: v for k, v in asdict(config).items()
-                                              if k in ("seed", "es_generations", "es_popsize", "train_starts",
-                                                       "heldout_starts", "time_limit")}}
+                "skills": records, "config": {k: getattr(config, k) for k in ("seed", "time_limit", "es_generations",
+                                                                            "es_popsize", "train_starts", "heldout_starts")}}
         (directory / f"{config.skills}.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return skills, records

@@ -2,7 +2,7 @@
 
 :class:`KitchenView` reads a kitchen observation (:class:`worlds.kitchen.KitchenEnv`):
 block ``i`` in its target, touching, graspable, held, and with :func:`push_pose_check` at
-its push pose.  :func:`kitchen_options` wraps a mode's skills (:mod:`skills.kitchen`, or
+its push pose.  :func:`kitchen_options` wraps a mode's skills (:mod:`skillworks.tasks.kitchen.skills`, or
 any objects with ``for_block(i)``) as per-block options with initiation = "block ``i`` is
 not in its target and the agent can reach it" (approach: hands free; grasp: touching it;
 carry: holding it; place: holding it inside its target; push: at its push pose) and
@@ -28,9 +28,9 @@ from gymnasium import spaces
 from worlds import physics
 from worlds.kitchen import KitchenEnv, obs_layout
 
-from .env import OptionsEnv
-from .option import Option
-from .regions import predicate
+from options.env import OptionsEnv
+from options.option import Option
+from options.regions import predicate
 
 __all__ = ["MODES", "TIME_LIMITS", "TOUCH", "BlockSkill", "KitchenView", "BlockStatus", "HeldBlock",
            "push_pose_check", "kitchen_options", "clear_counter", "kitchen_world", "high_level_env"]

@@ -46,7 +46,7 @@ from options.core.checks import check_count, check_positive
 from skills.dynamics import TransitionBuffer, check_rows, check_transitions
 from skills.lqr import MPC, MPCConfig, QuadraticCost
 
-from ..commands import check_seed_value
+from skillworks.commands import check_seed_value
 
 ENV_ID = "MountainCarContinuous-v0"
 MIN_POSITION, MAX_POSITION, MAX_SPEED = -1.2, 0.6, 0.07

@@ -45,8 +45,8 @@ import numpy as np
 
 from worlds.layout import MOVES, Cell, Layout
 
-from .option import Option, TabularOption
-from .regions import goal_regions, hallway_regions
+from options.option import Option, TabularOption
+from options.regions import goal_regions, hallway_regions
 
 
 def _doors(layout: Layout, room_id: int) -> list[Cell]:

@@ -5,13 +5,13 @@ Run ``skillworks hallway --world continuous`` (``--help`` for the flags).
 1. **Skills.**  One skill per (room, hallway of that room) — the eight hallway
    options of Sutton, Precup & Singh (1999) — of one of two kinds, ``dmp`` (a DMP
    imitated from planner paths, refined by CEM) or ``stable_linear`` (a structured
-   linear policy trained by CEM); see :mod:`skillworks.experiments.hallway_skills`.
+   linear policy trained by CEM); see :mod:`skillworks.tasks.hallway.skill_training`.
    ``--train`` retrains them into the run folder (``<run>/skills/``); otherwise the
    shipped skills (``skills/trained/four_rooms/``) are loaded, or those of a folder
    given with ``--skills-from``.
 
 2. **Options.**  ``Option.from_skill(skill, initiation, termination, time_limit)``
-   with :func:`options.regions.hallway_regions` (:func:`options.hallway.skill_hallway_options`):
+   with :func:`options.regions.hallway_regions` (:func:`options.room_options.skill_hallway_options`):
    initiation = the room or its other hallway; termination = the target hallway reached,
    or the room left; time limit 60 steps.
 
@@ -44,19 +44,20 @@ from options.abstraction import RBFFeatures, RoomAbstraction
 from options.env import OptionsEnv
 from options.smdp import evaluate
 from options.gradient import OptionPolicyGradient
-from options.hallway import goal_option, skill_hallway_options
+from options.room_options import goal_option, skill_hallway_options
 from options.learners import LinearQLearning, QLearning
 from options.option import Option
 from options.core.values import MonteCarlo, Tabular
-from skills.hallway import SKILL_KINDS, imitated_dmp, load_hallway_skills, velocity_skill
+from skillworks.tasks.hallway.skills import SKILL_KINDS, imitated_dmp, load_hallway_skills
+from skills.velocity import velocity_skill
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2, START
 
-from ..commands import Command, check_ranges, doc_summary, experiment_main
-from ..plots import plot_curves, summary_table
-from ..runs import RunFolder, default_run_dir
-from .hallway_skills import train_skills
+from skillworks.commands import Command, check_ranges, doc_summary, experiment_main
+from skillworks.plots import plot_curves, summary_table
+from skillworks.runs import RunFolder, default_run_dir
+from skillworks.tasks.hallway.skill_training import train_skills
 
 GOALS = {"G1": G1, "G2": G2}
 STARTS = {"random": None, "corner": START}

@@ -50,8 +50,8 @@ from skills.gps import GPSConfig, GPSResult, guided_policy_search
 from skills.lqr import MPC, MPCConfig, QuadraticCost
 from worlds.pendulum import DT, GRAVITY, LENGTH, MASS, MAX_SPEED, MAX_TORQUE, SUBSTEPS, PendulumEnv
 
-from ..commands import check_seed_value
-from .course import qlearning_swingup
+from skillworks.commands import check_seed_value
+from skillworks.experiments.course import qlearning_swingup
 
 SYMMETRY_OFFSET = 0.01
 """``ε`` of the cost's reference ``(ε, −1, 0)`` (see the module)."""

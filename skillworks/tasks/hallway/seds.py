@@ -3,20 +3,20 @@
 For every continuous hallway option of the four rooms (:func:`options.regions.hallway_regions`,
 Sutton, Precup & Singh 1999) and every seed:
 
-1. **Demonstrations.**  ``n_demos`` planner paths (:func:`skills.hallway.planner_path`, smoothed
-   by :func:`skills.hallway.demonstration` over ``DMP_DURATION`` s) from room cells drawn among the
+1. **Demonstrations.**  ``n_demos`` planner paths (:func:`skillworks.tasks.hallway.skills.planner_path`, smoothed
+   by :func:`skillworks.tasks.hallway.skills.demonstration` over ``DMP_DURATION`` s) from room cells drawn among the
    ``near_fraction`` of the room's cells closest to the hallway (by planner path length) — the
-   same paths :func:`skills.hallway.imitated_dmp` imitates, from a part of the room only, so that
+   same paths :func:`skillworks.tasks.hallway.skills.imitated_dmp` imitates, from a part of the room only, so that
    the rest of the room lies outside the demonstrations.
 2. **Skills.**  A :class:`~skills.seds.SEDS` (Khansari-Zadeh & Billard 2011) fitted to them with
-   its attractor at the hallway's centre, and the DMP :func:`~skills.hallway.imitated_dmp` builds
+   its attractor at the hallway's centre, and the DMP :func:`~skillworks.tasks.hallway.skills.imitated_dmp` builds
    from them (same basis, duration and gain; imitation only, no CEM refinement), both wrapped
-   with ``Option.from_skill`` (the DMP through :func:`skills.hallway.velocity_skill`) with the
+   with ``Option.from_skill`` (the DMP through :func:`skills.velocity.velocity_skill`) with the
    option's initiation, termination and time limit.
 3. **Starts.**  *Held-out in-region*: uniform positions in the room inside the bounding box of
    the demonstrated positions; *far*: uniform positions in the room outside that box grown by
    ``box_margin`` on every side.  Each start gets a random velocity of speed below 1 (as
-   :func:`skillworks.experiments.hallway_skills.sample_starts`); *door*: at each other hallway of
+   :func:`skillworks.tasks.hallway.skill_training.sample_starts`); *door*: at each other hallway of
    the room (in the option's initiation set, beyond the room's walls), moving into the room
    at 0.5, 1 and 2 units/s.
 4. **Success**: the option, run by :func:`options.execution.run_option` in
@@ -40,16 +40,17 @@ from options.execution import run_option
 from options.option import Option
 from options.regions import hallway_regions
 from skills.dmp import DMP
-from skills.hallway import (MAX_SPEED, dmp_from_demonstrations, planner_demonstrations, planner_path,
-                            velocity_skill)
+from skillworks.tasks.hallway.skills import dmp_from_demonstrations, planner_demonstrations, planner_path
+from skills.velocity import MAX_SPEED
+from skills.velocity import velocity_skill
 from skills.seds import SEDS
 from worlds import physics
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS
 
-from ..commands import check_ranges
-from .hallway_skills import RADIUS, option_geometry
+from skillworks.commands import check_ranges
+from skillworks.tasks.hallway.skill_training import RADIUS, option_geometry
 
 __all__ = ["SedsHallwayConfig", "hallway_demonstrations", "fit_skills", "room_starts", "door_starts", "success",
            "run"]

@@ -18,7 +18,7 @@ End to end, from random driving alone:
    lower index).  The regions are the connected components of the graph without the subgoals
    (:func:`options.graph.subgoal_regions`).
 4. **Skills.**  For every subgoal ``g`` and region ``R`` beside it, :class:`GraphMPCSkill`: the linear
-   model ``s' = A s + B a + c`` (:func:`skillworks.experiments.microdata_hallway.fit_model`) fitted to
+   model ``s' = A s + B a + c`` (:func:`benchmarks.experiments.microdata_hallway.fit_model`) fitted to
    the sampled transitions, tracked by receding-horizon iLQR (:class:`skills.lqr.MPC`; Tassa, Erez &
    Todorov 2012) along the shortest path *on the sampled graph* through ``R`` to ``g``.  Each skill is
    then run from ``train_starts`` starts in its initiation set; while fewer than ``skill_goal`` of them
@@ -30,7 +30,7 @@ End to end, from random driving alone:
 5. **High level.**  SMDP Q-learning (:class:`options.learners.QLearning`) over the cell abstraction
    for each goal, ``episodes`` learning episodes from random starts, then ``eval_episodes`` greedy
    ones.  The same is run over the hand-designed hierarchy (the shipped DMP hallway skills of
-   :mod:`skillworks.experiments.hallway_continuous` plus the same goal skill, with the layout's rooms
+   :mod:`skillworks.tasks.hallway.continuous` plus the same goal skill, with the layout's rooms
    and hallways as regions and subgoals) and over primitives only (:func:`flat_options`: four
    compass drives at full speed held ``flat_repeat`` steps) with the same primitive-step budget:
    ``flat`` gets the hand-designed hierarchy's high-level steps plus its skills' training steps shared
@@ -52,21 +52,22 @@ from options.abstraction import CellAbstraction
 from options.discovery import adjacency
 from options.env import OptionsEnv
 from options.graph import bottlenecks, subgoal_regions, transition_graph
-from options.hallway import skill_hallway_options
+from options.room_options import skill_hallway_options
 from options.learners import QLearning
 from options.option import Option
 from options.core.checks import check_count
 from options.regions import in_cells
 from options.smdp import evaluate
 from skills.dynamics import LinearGaussianModel, TransitionBuffer
-from skills.hallway import clip_disk_batch, load_hallway_skills, velocity_skill
+from skills.velocity import clip_disk_batch, velocity_skill
+from skillworks.tasks.hallway.skills import load_hallway_skills
 from worlds import physics
 from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS
 
-from ..commands import check_ranges
-from .microdata_hallway import PathMPCSkill, fit_model
+from skillworks.commands import check_ranges
+from benchmarks.experiments.microdata_hallway import PathMPCSkill, fit_model
 
 HIERARCHIES = ("discovered", "hand_designed", "flat", "flat_full")
 """What :func:`run` learns over: discovered skills, hand-designed skills, primitives (two budgets)."""
@@ -305,7 +306,7 @@ def _bfs_path(graph: nx.Graph, allowed: set[int], start: int, target: int) -> li
 
 
 class GraphMPCSkill(PathMPCSkill):
-    """:class:`~skillworks.experiments.microdata_hallway.PathMPCSkill` along the shortest path on ``graph``
+    """:class:`~benchmarks.experiments.microdata_hallway.PathMPCSkill` along the shortest path on ``graph``
     to ``target`` through the ``allowed`` cells (module step 4), replanning every ``config.replan_every`` steps.
 
     ``target`` is a layout index, or ``None`` for the goal cell read from the observation

@@ -2,7 +2,7 @@
 
 Run ``skillworks kitchen`` (``--help`` for the flags).
 
-1. **Skills** (:mod:`skills.kitchen`), one per block and kind, parameterised by
+1. **Skills** (:mod:`skillworks.tasks.kitchen.skills`), one per block and kind, parameterised by
    the option's block and its target:
 
    * with the gripper (default, ``--mode grip``): *approach* the block until
@@ -17,15 +17,15 @@ Run ``skillworks kitchen`` (``--help`` for the flags).
    those of a folder given with ``--skills-from``.  Every skill's success rate is
    measured from held-out starts.
 
-2. **Options** (:func:`options.kitchen.kitchen_options`): ``Option.from_skill`` with
+2. **Options** (:func:`skillworks.tasks.kitchen.options.kitchen_options`): ``Option.from_skill`` with
    initiation = "block ``i`` is not in its target and the agent can reach it" and
    termination = its subgoal, contact lost, or the time limit;
-   :func:`options.kitchen.clear_counter` is an option whose policy returns these
+   :func:`skillworks.tasks.kitchen.options.clear_counter` is an option whose policy returns these
    options (options calling options).
 
 3. **High level**: SMDP Q-learning (``--learner smdp_q``) or REINFORCE over
    options with a Monte-Carlo baseline (``--learner pg``) on
-   :class:`options.kitchen.BlockStatus` (which blocks are in their targets × where
+   :class:`skillworks.tasks.kitchen.options.BlockStatus` (which blocks are in their targets × where
    the agent is) over the per-block options, through :class:`options.env.OptionsEnv`
    with initiation masks; the greedy policy is evaluated on fresh kitchens every
    ``eval_every`` episodes.
@@ -55,18 +55,18 @@ from options.env import OptionsEnv
 from options.smdp import run_decisions
 from options.execution import run_option
 from options.gradient import OptionPolicyGradient
-from options.kitchen import (MODES, TIME_LIMITS, KitchenView, clear_counter, high_level_env, kitchen_options,
-                             kitchen_world, push_pose_check)
+from skillworks.tasks.kitchen.options import (MODES, TIME_LIMITS, KitchenView, clear_counter, high_level_env,
+                                              kitchen_options, kitchen_world, push_pose_check)
 from options.learners import QLearning
 from options.core.values import MonteCarlo, Tabular
 from skills import trained
-from skills.kitchen import SKILL_SETS, KitchenSkill, load_skills, make_skill, trained_file, trained_kinds
+from skillworks.tasks.kitchen.skills import SKILL_SETS, KitchenSkill, load_skills, make_skill, trained_file, trained_kinds
 from skills.optimizers import CEM, maximize
 from worlds.kitchen import KitchenEnv
 
-from ..commands import Command, check_ranges, doc_summary, experiment_main
-from ..plots import plot_curves
-from ..runs import CsvLog, RunFolder, default_run_dir
+from skillworks.commands import Command, check_ranges, doc_summary, experiment_main
+from skillworks.plots import plot_curves
+from skillworks.runs import CsvLog, RunFolder, default_run_dir
 
 LEARNERS = ("smdp_q", "pg")
 """High-level learners: SMDP Q-learning (ε-greedy) and REINFORCE over options with a Monte-Carlo baseline."""

@@ -16,8 +16,8 @@ Sutton, Precup & Singh 1999):
    walls, larger velocity changes (force-limited) and the unit-disk clip of the command are **not**
    in the model.
 3. **Skill** (:class:`ModelMPCSkill`).  At ``reset`` the planner path from the start's cell to the
-   hallway (:func:`skills.hallway.planner_path`, through cell centres, so it keeps clear of the
-   walls the model does not know) is smoothed and timed by :func:`skills.hallway.demonstration`
+   hallway (:func:`skillworks.tasks.hallway.skills.planner_path`, through cell centres, so it keeps clear of the
+   walls the model does not know) is smoothed and timed by :func:`skillworks.tasks.hallway.skills.demonstration`
    over ``path length / reference_speed`` seconds; the skill is :class:`skills.lqr.MPC` (receding-
    horizon iLQR, Tassa, Erez & Todorov 2012) on the fitted model, tracking that reference with
    ``J = Σ (s_t − r_t)ᵀQ(s_t − r_t) + u_tᵀRu_t``, commands boxed to ``[−1, 1]²``.
@@ -25,14 +25,14 @@ Sutton, Precup & Singh 1999):
    one more episode of the skill from a fresh training start is run, its transitions added and the
    model refitted.
 
-Held-out starts and the success test are those of :mod:`skillworks.experiments.seds_hallway`
-(:func:`~skillworks.experiments.seds_hallway.room_starts` over the whole room, speeds below 1;
-:func:`~skillworks.experiments.seds_hallway.success`: the option, run by
+Held-out starts and the success test are those of :mod:`skillworks.tasks.hallway.seds`
+(:func:`~skillworks.tasks.hallway.seds.room_starts` over the whole room, speeds below 1;
+:func:`~skillworks.tasks.hallway.seds.success`: the option, run by
 :func:`options.execution.run_option`, stops inside its hallway).  The same counting is applied to
-the peers (:func:`peer_episodes`): the imitated DMP (:func:`skills.hallway.imitated_dmp`: planner
+the peers (:func:`peer_episodes`): the imitated DMP (:func:`skillworks.tasks.hallway.skills.imitated_dmp`: planner
 demonstrations, no interaction) and the CEM-trained :class:`~skills.policies.StableLinearPolicy`
 start from the initial parameters of
-:func:`skillworks.experiments.hallway_skills.train_skill`; each CEM generation costs
+:func:`skillworks.tasks.hallway.skill_training.train_skill`; each CEM generation costs
 ``popsize × train_starts`` episodes.  A third peer, ``stable_linear_room``, starts the policy's target
 at the room's centre instead (it is not told where the hallway is).  Held-out evaluations are not
 counted for any skill.
@@ -48,7 +48,9 @@ import numpy as np
 from options.option import Option
 from options.regions import hallway_regions
 from skills.dynamics import LinearGaussianModel, TransitionBuffer
-from skills.hallway import DT, MAX_SPEED, clip_disk_batch, demonstration, imitated_dmp, planner_path, velocity_skill
+from skillworks.tasks.hallway.skills import DT, demonstration, imitated_dmp, planner_path
+from skills.velocity import MAX_SPEED
+from skills.velocity import clip_disk_batch, velocity_skill
 from skills.lqr import MPC, MPCConfig, QuadraticCost
 from skills.optimizers import CEM
 from skills.policies import StableLinearPolicy
@@ -57,9 +59,9 @@ from worlds.four_rooms import FourRoomsEnv
 from worlds.layout import Cell, Layout
 from worlds.layouts import FOUR_ROOMS
 
-from ..commands import check_ranges
-from .hallway_skills import RADIUS, option_geometry, population_policy, rollout_batch, sample_starts
-from .seds_hallway import JITTER, room_starts, success
+from skillworks.commands import check_ranges
+from skillworks.tasks.hallway.skill_training import RADIUS, option_geometry, population_policy, rollout_batch, sample_starts
+from skillworks.tasks.hallway.seds import JITTER, room_starts, success
 
 __all__ = ["MicrodataHallwayConfig", "PathMPCSkill", "ModelMPCSkill", "explore", "fit_model", "whole_room_starts",
            "model_based_episodes", "peer_episodes", "run", "check_option"]
@@ -193,7 +195,7 @@ class PathMPCSkill:
     def timed_reference(self, points: np.ndarray) -> np.ndarray:
         """Reference states ``(L, 4)`` along ``points`` (at least two), walked at ``reference_speed``.
 
-        The points are smoothed by :func:`skills.hallway.demonstration`'s corner cutting and walked
+        The points are smoothed by :func:`skillworks.tasks.hallway.skills.demonstration`'s corner cutting and walked
         at constant speed by arc length, ``r_k = path(min(k·dt·speed, length))``; the velocity rows
         are its speed along the tangent (zero at the end).
         """
@@ -301,8 +303,8 @@ def peer_episodes(kind: str, index: int, config: MicrodataHallwayConfig, layout:
     """Episodes until the CEM mean of peer ``kind`` meets ``config.goal`` from the same held-out starts.
 
     ``dmp``: imitated from planner demonstrations (no interaction), then CEM; ``stable_linear``: CEM
-    from :func:`~skillworks.experiments.hallway_skills.train_skill`'s initial parameters.  Each
-    generation runs ``es_popsize × train_starts`` episodes (:func:`~.hallway_skills.rollout_batch`)
+    from :func:`~skillworks.tasks.hallway.skill_training.train_skill`'s initial parameters.  Each
+    generation runs ``es_popsize × train_starts`` episodes (:func:`~skillworks.tasks.hallway.skill_training.rollout_batch`)
     scored as in ``train_skill``.
     """
     if kind not in PEER_KINDS:
