@@ -9,8 +9,9 @@ After every step, :attr:`OptionsEnv.transition` holds that exact
 :class:`~options.core.transition.Transition` ``(s, o, Σγ^i r_i, s', γ^k, terminated,
 truncated, k)`` in the wrapper's observation space, and :attr:`OptionsEnv.trace` the
 primitive steps of the option in the world's observations (what intra-option
-learners consume).  The learners of :mod:`options` read these two attributes; no
-round trip through ``info`` is needed.
+learners consume).  These two attributes are the one channel of the transition: the
+learners of :mod:`options` read them, and ``info`` holds no copy of their fields (a
+learner behind gymnasium wrappers reads ``env.get_wrapper_attr("transition")``).
 
 Action space
 ------------
@@ -21,7 +22,7 @@ option outside its initiation set is handled by ``invalid_action``:
 
 =============  ==================================================================
 ``"ignore"``   (default) nothing happens: same observation, reward ``invalid_penalty``,
-               ``info["k"] = 0``, ``info["invalid_option"] = True`` (learners without
+               a transition of ``k = 0`` steps, ``info["invalid_option"] = True`` (learners without
                masks, e.g. DQN or plain PPO, learn to avoid it)
 ``"raise"``    :class:`~options.option.InitiationError` naming the option
 =============  ==================================================================
@@ -37,13 +38,13 @@ world's observation.
 Rewards
 -------
 ``reward = Σ_{i<k} γ^i r_i`` over the option's ``k`` primitive steps
-(``reward="discounted"``, default) or ``Σ r_i`` (``reward="sum"``).  ``info``
-carries ``k``, ``discounted_return`` (``Σ γ^i r_i``), ``discount`` (``γ^k``, 0 if
-the episode terminated), ``primitive_return`` (``Σ r_i``), ``option`` (its name),
-``steps`` (primitive steps so far this episode), ``action_mask`` (for the next
-decision) and the world's last ``info``.  A learner that discounts each decision
-by a fixed γ (stable-baselines3) ignores ``γ^k``; the exact SMDP target needs
-``info["discount"]`` or :attr:`OptionsEnv.transition`.  A rejected option (below)
+(``reward="discounted"``, default) or ``Σ r_i`` (``reward="sum"``).  The transition's
+``k``, ``Σ γ^i r_i`` and ``discount`` (``γ^k``, 0 if the episode terminated) are in
+:attr:`OptionsEnv.transition`; ``info`` carries what is not in it: ``primitive_return``
+(``Σ r_i``), ``option`` (its name), ``invalid_option``, ``interrupted``, ``steps``
+(primitive steps so far this episode), ``action_mask`` (for the next decision), ``is_success``
+and the world's last ``info``.  A learner that discounts each decision by a fixed γ
+(stable-baselines3) ignores ``γ^k``; the exact SMDP target reads :attr:`OptionsEnv.transition`.  A rejected option (below)
 leaves a transition of ``k = 0`` steps with ``discount = 1`` (no time passed).
 
 Episode end
@@ -81,6 +82,8 @@ wherever its hook says so, counted in :attr:`OptionsEnv.interruptions` and ``inf
 
 Version history
 ---------------
+* v2: ``info`` no longer copies the transition's ``k``, ``discount`` and ``discounted_return``
+  (read :attr:`OptionsEnv.transition`, the one channel).
 * v1: ``transition``/``trace`` attributes, ``execute`` with a step budget, the option-termination
   generator seeded apart from the world's, ``max_option_steps``; ``run_high_level`` removed (the
   learners' own ``learn`` runs on this env).
@@ -224,8 +227,7 @@ class OptionsEnv(gym.Env):
             self._obs = self._observe(self.world_obs)                  # new data on every call
             self.transition = Transition(obs, a, self.invalid_penalty, self._obs, 1.0, False, cut, 0)
             self.trace = []
-            info = {"k": 0, "discounted_return": 0.0, "discount": 1.0, "primitive_return": 0.0,
-                    "option": option.name, "invalid_option": True, "steps": self._steps,
+            info = {"primitive_return": 0.0, "option": option.name, "invalid_option": True, "steps": self._steps,
                     "action_mask": self.action_masks()}
             return self._obs, self.invalid_penalty, False, cut, info
         budget = max_steps
@@ -249,8 +251,7 @@ class OptionsEnv(gym.Env):
         else:
             self.transition = Transition(obs, a, t.reward, next_obs, t.discount, terminated, truncated, t.k)
         self.trace = res.trace
-        info = {"k": t.k, "discounted_return": t.reward, "discount": t.discount, "primitive_return": primitive,
-                "option": option.name, "invalid_option": False, "interrupted": res.interrupted,
+        info = {"primitive_return": primitive, "option": option.name, "invalid_option": False, "interrupted": res.interrupted,
                 "steps": self._steps, "world_info": res.info,
                 "is_success": bool(res.info.get("is_success", terminated))}
         info["action_mask"] = self.action_masks() if not terminated else np.zeros(len(self.options), bool)

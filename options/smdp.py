@@ -61,11 +61,11 @@ def run_decisions(env: OptionsEnv, choose: Callable[[Any, np.ndarray], int],
     ret, disc = 0.0, 1.0
     while True:
         budget = None if max_steps is None else max_steps - env.steps
-        _, _, terminated, truncated, info = env.execute(o, max_steps=budget)
-        t = env.transition          # truncated when the budget ran out in it (run_option decides)
+        info = env.execute(o, max_steps=budget)[4]
+        t = env.transition          # the one channel; truncated where the budget ran out (run_option decides)
         ret += disc * t.reward
         disc *= t.discount
-        done = terminated or truncated
+        done = t.done
         next_mask = info["action_mask"]
         if observe is not None:
             o = observe(t, next_mask, done, env.trace)
@@ -73,8 +73,8 @@ def run_decisions(env: OptionsEnv, choose: Callable[[Any, np.ndarray], int],
             o = choose(t.next_obs, next_mask)
         if done:
             break
-    success = terminated and bool(info.get("is_success", True))       # a world may end an episode in failure
-    return episode_stats(env.steps, env.decisions, ret, success, truncated and not terminated)
+    success = t.terminated and bool(info.get("is_success", True))     # a world may end an episode in failure
+    return episode_stats(env.steps, env.decisions, ret, success, t.truncated and not t.terminated)
 
 
 def evaluate(learner: Learner, env: OptionsEnv, n_episodes: int, deterministic: bool = True,

@@ -75,11 +75,13 @@ def test_step_returns_the_smdp_transition_of_spec_2():
     obs, info = env.reset(seed=0)
     assert info["action_mask"].tolist() == [True, False, True]
     obs, r, term, trunc, info = env.step(0)                  # 0 -> 3: k = 3, no reward
-    assert obs[0] == 3 and info["k"] == 3 and r == 0.0 and np.isclose(info["discount"], GAMMA ** 3)
+    assert obs[0] == 3 and env.transition.k == 3 and r == 0.0 and np.isclose(env.transition.discount, GAMMA ** 3)
+    assert not {"k", "discount", "discounted_return"} & set(info)      # one channel: no copies in info
     env.step(0)                                              # 3 -> 6
     obs, r, term, trunc, info = env.step(0)                  # 6 -> 9: goal on the 3rd step
-    assert term and not trunc and info["k"] == 3
-    assert np.isclose(r, GAMMA ** 2) and info["discount"] == 0.0 and info["primitive_return"] == 1.0
+    assert term and not trunc and env.transition.k == 3 and env.transition.terminated
+    assert np.isclose(r, GAMMA ** 2) and env.transition.reward == r and env.transition.discount == 0.0
+    assert info["primitive_return"] == 1.0
     assert info["steps"] == 9 and not info["action_mask"].any()
 
 
@@ -198,14 +200,14 @@ def test_sum_reward_and_truncation_by_decisions_and_steps():
     env.reset(seed=0)
     env.step(0)
     obs, r, term, trunc, info = env.step(0)                  # cut after 1 of 3 steps
-    assert trunc and not term and info["k"] == 1 and obs[0] == 4
+    assert trunc and not term and env.transition.k == 1 and env.transition.truncated and obs[0] == 4
 
 
 def test_invalid_options_are_ignored_or_raise():
     env = OptionsEnv(Chain(), chain_options(), GAMMA, invalid_penalty=-0.5)
     env.reset(seed=0)
     obs, r, term, trunc, info = env.step(1)
-    assert obs[0] == 0 and r == -0.5 and info["k"] == 0 and info["invalid_option"]
+    assert obs[0] == 0 and r == -0.5 and env.transition.k == 0 and info["invalid_option"]
     env = OptionsEnv(Chain(), chain_options(), GAMMA, invalid_action="raise")
     env.reset(seed=0)
     with pytest.raises(InitiationError, match="option 'left 1' cannot start"):
@@ -325,3 +327,12 @@ def test_dqn_runs_on_the_options_env():
     model.learn(60)
     a, _ = model.predict(env.reset(seed=0)[0], deterministic=True)
     assert env.action_space.contains(int(a))
+
+
+def test_the_transition_reaches_a_learner_behind_wrappers():
+    import gymnasium as gym
+    env = gym.wrappers.RecordEpisodeStatistics(OptionsEnv(Chain(), chain_options(), GAMMA))
+    env.reset(seed=0)
+    obs, r, term, trunc, _ = env.step(0)
+    t = env.get_wrapper_attr("transition")
+    assert (t.k, t.reward, t.terminated, t.truncated) == (3, r, term, trunc) and t.next_obs[0] == obs[0] == 3
