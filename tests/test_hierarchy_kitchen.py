@@ -12,7 +12,8 @@ from options.execution import run_option
 from skillworks.tasks.kitchen.options import (TIME_LIMITS, BlockStatus, HeldBlock, KitchenView, clear_counter,
                                               kitchen_options, kitchen_world)
 from options.option import InitiationError
-from skillworks.tasks.kitchen.skills import SKILL_SETS, Approach, Carry, Router, load_skill, load_skills, make_skill
+from skillworks.tasks.kitchen.routing import Router
+from skillworks.tasks.kitchen.skills import SKILL_SETS, Approach, Carry, load_skill, load_skills, make_skill
 from skillworks.tasks.kitchen.experiment import evaluate_skill, main
 from worlds.kitchen import KITCHEN, KitchenEnv
 
