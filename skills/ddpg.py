@@ -32,7 +32,8 @@ Defaults are the rl-baselines3-zoo hyper-parameters for DDPG on ``Pendulum-v1``
 nets 400-300; batch 256, stable-baselines3's default) except ``learning_starts`` = 1000
 (the zoo's 10 000 assumes its 20 000-step budget).
 
-Protocol (:mod:`options.core.protocol`): ``learn`` spends exactly ``total_steps`` steps (the
+Protocol (:mod:`options.core.protocol`): ``learn`` runs the one primitive-level loop
+(:class:`options.core.rollout.PrimitiveLoop`), learning after every step, and spends exactly ``total_steps`` steps (the
 episode in which it runs out is cut, ``truncated``) or ``total_episodes`` episodes; each
 call starts a fresh episode, the first of the learner's life with ``reset(seed=seed)``.
 Per-episode statistics: ``steps`` = ``decisions``, ``return`` = ``Σ_t γ^t r_t``,
@@ -57,8 +58,9 @@ from gymnasium import spaces
 from torch import nn
 
 from options.core import checkpoint
-from options.core.protocol import (Budget, Callback, Learner, episode_stats, load_optimizer_state,
-                                   optimizer_state)
+from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
+from options.core.rollout import PrimitiveLoop
+from options.core.transition import Transition
 from options.core.checks import check_count, check_gamma, check_natural, check_positive
 
 from .policies import mlp
@@ -314,30 +316,6 @@ class DDPG(Learner):
         soft_update(self.actor, self.actor_target, self.cfg.tau)
         return float(critic_loss.detach()), float(actor_loss.detach())
 
-    def _episode(self, budget: Budget) -> dict[str, Any]:
-        """One episode of acting, storing and learning; its statistics."""
-        c = self.cfg
-        obs, _ = self.env.reset(seed=self._reset_seed())
-        self.ou_state = np.zeros(self.act_dim)
-        steps, ret, disc, reward_sum = 0, 0.0, 1.0, 0.0
-        left = budget.steps_left
-        while True:
-            if self.num_timesteps + steps < c.learning_starts:
-                u = self.rng.uniform(-1.0, 1.0, self.act_dim)
-            else:
-                u = np.clip(self._mu(obs)[0][0] + self.noise(), -1.0, 1.0)
-            nxt, r, term, trunc, _ = self.env.step(self.to_env(u))
-            r = float(r)
-            self.buffer.add(obs, u, r, nxt, term)
-            steps += 1
-            ret, disc, reward_sum = ret + disc * r, disc * c.gamma, reward_sum + r
-            if self.num_timesteps + steps > c.learning_starts:
-                self.train_step(self.buffer.sample(c.batch_size, self.rng))
-            cut = left is not None and steps >= left
-            if term or trunc or cut:
-                return episode_stats(steps, steps, ret, bool(term), not term, reward_sum=reward_sum)
-            obs = nxt
-
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> DDPG:
         """Act, store and learn on ``env`` until the budget is spent or ``callback`` returns ``False``."""
@@ -349,7 +327,25 @@ class DDPG(Learner):
             raise ValueError(f"env has observation shape {obs_space.shape} and actions {act_space}; this DDPG "
                              f"was built for {self.obs_shape} and {self.action_space}")
         self.env = env
-        self._learn_episodes(budget, lambda: self._episode(budget), callback, progress_bar)
+        c = self.cfg
+
+        def act(obs: Any) -> tuple[np.ndarray, None]:
+            """Uniform in the unit box for the first ``learning_starts`` steps of life, then ``clip(μ(s) + ε)``."""
+            if loop.episode_steps == 0:
+                self.ou_state = np.zeros(self.act_dim)
+            if loop.timesteps < c.learning_starts:
+                return self.rng.uniform(-1.0, 1.0, self.act_dim), None
+            return np.clip(self._mu(obs)[0][0] + self.noise(), -1.0, 1.0), None
+
+        def on_step(t: Transition, _: None) -> None:
+            """Store the step; past the warm-up, one update on a minibatch."""
+            self.buffer.add(t.obs, t.action, t.reward, t.next_obs, t.terminated)
+            if loop.timesteps > c.learning_starts:
+                self.train_step(self.buffer.sample(c.batch_size, self.rng))
+
+        with PrimitiveLoop(self, env, c.gamma, budget, act, to_env=self.to_env, on_step=on_step,
+                           callback=callback, progress_bar=progress_bar) as loop:
+            loop.run()
         return self
 
     # ------------------------------------------------------------------ save / load

@@ -32,7 +32,9 @@ termination) and returns come from the shared :func:`options.core.values.discoun
   ``learn`` call ends where the budget is spent or the callback stops, and the update
   runs on that shorter batch, so no half-episode is carried into the next call.
 
-``learn`` spends ``total_steps`` steps or ``total_episodes`` episodes, whichever
+``learn`` runs the one primitive-level loop, :class:`options.core.rollout.PrimitiveLoop`
+(REINFORCE learns per episode, actor-critic per step, PPO per rollout), and spends
+``total_steps`` steps or ``total_episodes`` episodes, whichever
 comes first (:class:`options.core.protocol.Budget`); the step budget is exact: the episode
 in which it runs out is cut there (``truncated``, and a truncated step still
 bootstraps through ``d = γ``).  Each call starts a fresh episode; the world is reset
@@ -63,8 +65,8 @@ import numpy as np
 import torch
 from torch import nn
 
-from options.core.protocol import (Budget, Callback, Learner, episode_stats, load_optimizer_state,
-                                   optimizer_state)
+from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
+from options.core.rollout import PrimitiveLoop
 from options.core.transition import Transition
 from options.core.values import discounted_returns
 
@@ -86,25 +88,8 @@ def _make_optimizer(params, name: str, lr: float) -> torch.optim.Optimizer:
     raise ValueError(f"optimizer must be 'adam' or 'sgd', got {name!r}")
 
 
-class _Tally:
-    """The running statistics of one episode: steps, the return ``Σ_t γ^t r_t`` and the reward sum ``Σ_t r_t``."""
-
-    def __init__(self, gamma: float):
-        self.gamma, self.steps, self.ret, self.disc, self.reward_sum = gamma, 0, 0.0, 1.0, 0.0
-
-    def add(self, t: Transition) -> None:
-        self.ret += self.disc * t.reward
-        self.reward_sum += t.reward
-        self.disc *= self.gamma
-        self.steps += 1
-
-    def stats(self, last: Transition) -> dict[str, Any]:
-        return episode_stats(self.steps, self.steps, self.ret, last.terminated, last.truncated,
-                             reward_sum=self.reward_sum)
-
-
 class _PolicyGradient(Learner):
-    """Shared: environment stepping under a budget, ``predict``, ``_get_state``/``_from_state``."""
+    """Shared: acting in the :class:`~options.core.rollout.PrimitiveLoop`, ``predict``, ``_get_state``/``_from_state``."""
 
     kind = "pg"
     version = 2
@@ -130,37 +115,18 @@ class _PolicyGradient(Learner):
         """``(action, None)``: the policy's mode (or a sample) at ``observation``, among the actions ``mask`` allows."""
         return self.policy.act(observation, deterministic=deterministic, mask=mask), None
 
-    def _begin(self, env: Any, total_steps: int | None, total_episodes: int | None, progress_bar: bool):
-        budget = Budget(total_steps, total_episodes)
-        self.env = env
-        return budget, budget.progress_bar(progress_bar, type(self).__name__)
-
-    def _reset(self) -> Any:
-        obs, _ = self.env.reset(seed=self._reset_seed())
-        return obs
-
-    def _act(self, obs: Any, budget: Budget, steps: int) -> tuple[Transition, torch.Tensor]:
-        """Sample an action at ``obs`` and step; the step is cut (truncated) where the step budget runs out."""
+    def _act(self, obs: Any) -> tuple[Any, torch.Tensor]:
+        """``(action, sample)``: the policy's sample at ``obs`` (the world's action, and the tensor it came from)."""
         with torch.no_grad():
             a = self.policy.sample(_tensor(obs)[None])[0]
-        action = self.policy.to_action(a)
-        nxt, r, term, trunc, _ = self.env.step(action)
-        left = budget.steps_left
-        cut = not (term or trunc) and left is not None and steps + 1 >= left
-        return Transition.step(obs, action, float(r), nxt, self.gamma, term, trunc or cut), a
+        return self.policy.to_action(a), a
 
-    def _episode(self, budget: Budget, learn_step=None) -> tuple[list[Transition], dict[str, Any]]:
-        """One episode sampled from the policy (``learn_step(t, a)`` after every step), and its statistics."""
-        obs, tally, out = self._reset(), _Tally(self.gamma), []
-        while True:
-            t, a = self._act(obs, budget, tally.steps)
-            tally.add(t)
-            if learn_step is not None:
-                learn_step(t, a)
-            out.append(t)
-            if t.done:
-                return out, tally.stats(t)
-            obs = t.next_obs
+    def _loop(self, env: Any, total_steps: int | None, total_episodes: int | None, callback: Callback | None,
+              progress_bar: bool, **hooks: Any) -> PrimitiveLoop:
+        """The :class:`~options.core.rollout.PrimitiveLoop` of one ``learn`` call on ``env``, acting by :meth:`_act`."""
+        self.env = env
+        return PrimitiveLoop(self, env, self.gamma, Budget(total_steps, total_episodes), self._act,
+                             callback=callback, progress_bar=progress_bar, **hooks)
 
     # ------------------------------------------------------------------ save / load
     def _config(self) -> dict[str, Any]:
@@ -312,22 +278,18 @@ class Reinforce(_PolicyGradient):
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> Reinforce:
         """Sample episodes on ``env`` and update every ``episodes_per_update`` of them (see the module docstring)."""
-        budget, bar = self._begin(env, total_steps, total_episodes, progress_bar)
         batch: list[list[Transition]] = []
-        try:
-            while not budget.spent:
-                episode, stats = self._episode(budget)
-                budget.advance(bar, len(episode))
-                batch.append(episode)
-                if len(batch) == self.cfg.episodes_per_update or budget.spent:
-                    self._update(batch)
-                    batch = []
-                if self._finish_episode(stats, callback):
-                    if batch:
-                        self._update(batch)
-                    break
-        finally:
-            bar.close()
+
+        def on_episode(episode: list[Transition], stats: dict[str, Any]) -> None:
+            batch.append(episode)
+            if len(batch) == self.cfg.episodes_per_update or loop.budget.spent:
+                self._update(batch)
+                batch.clear()
+
+        with self._loop(env, total_steps, total_episodes, callback, progress_bar, on_episode=on_episode) as loop:
+            loop.run()
+        if batch:                                   # cut short by the callback
+            self._update(batch)
         return self
 
 
@@ -368,15 +330,8 @@ class ActorCritic(_PolicyGradient):
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> ActorCritic:
         """Learn on ``env`` after every step (see the module docstring)."""
-        budget, bar = self._begin(env, total_steps, total_episodes, progress_bar)
-        try:
-            while not budget.spent:
-                episode, stats = self._episode(budget, self._learn_step)
-                budget.advance(bar, len(episode))
-                if self._finish_episode(stats, callback):
-                    break
-        finally:
-            bar.close()
+        with self._loop(env, total_steps, total_episodes, callback, progress_bar, on_step=self._learn_step) as loop:
+            loop.run()
         return self
 
 
@@ -439,31 +394,6 @@ class PPO(_PolicyGradient):
             adv[t] = last
         return adv
 
-    def _collect(self, budget: Budget, bar, callback: Callback | None, running):
-        """A rollout of ≤ ``n_steps`` steps: ``(batch, running episode or None, stop)``.
-
-        ``running`` is ``(obs, tally)`` of the episode the previous rollout left open
-        (``None``: reset the world).  The rollout ends early when the budget is spent or
-        the callback stops, both of which happen at an episode's end.
-        """
-        rows: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "discounts", "ends", "next_obs")}
-        stop = False
-        for _ in range(self.cfg.n_steps):
-            obs, tally = running if running is not None else (self._reset(), _Tally(self.gamma))
-            t, a = self._act(obs, budget, tally.steps)
-            tally.add(t)
-            for key, value in (("obs", np.asarray(obs, dtype=float)), ("actions", a.numpy()),
-                               ("rewards", t.reward), ("discounts", t.discount), ("ends", t.done),
-                               ("next_obs", np.asarray(t.next_obs, dtype=float))):
-                rows[key].append(value)
-            running = None if t.done else (t.next_obs, tally)
-            if t.done:
-                budget.advance(bar, tally.steps)
-                stop = self._finish_episode(tally.stats(t), callback)
-                if stop or budget.spent:
-                    break
-        return {k: np.array(v) for k, v in rows.items()}, running, stop
-
     def _update(self, batch: dict[str, np.ndarray]) -> None:
         obs, nxt = _tensor(batch["obs"]), _tensor(batch["next_obs"])
         actions = torch.as_tensor(batch["actions"])
@@ -494,15 +424,25 @@ class PPO(_PolicyGradient):
 
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> PPO:
-        """Collect rollouts on ``env`` and update on each (see the module docstring)."""
-        budget, bar = self._begin(env, total_steps, total_episodes, progress_bar)
-        running, stop = None, False
-        try:
-            while not (budget.spent or stop):
-                batch, running, stop = self._collect(budget, bar, callback, running)
-                self._update(batch)
-        finally:
-            bar.close()
+        """Collect rollouts of ``n_steps`` on ``env`` and update on each (see the module docstring).
+
+        An episode left open by one rollout goes on in the next; the last rollout ends where the budget is
+        spent or the callback stops (both at an episode's end).
+        """
+        rows: dict[str, list] = {k: [] for k in ("obs", "actions", "rewards", "discounts", "ends", "next_obs")}
+
+        def on_step(t: Transition, a: torch.Tensor) -> None:
+            for key, value in (("obs", np.asarray(t.obs, dtype=float)), ("actions", a.numpy()),
+                               ("rewards", t.reward), ("discounts", t.discount), ("ends", t.done),
+                               ("next_obs", np.asarray(t.next_obs, dtype=float))):
+                rows[key].append(value)
+
+        with self._loop(env, total_steps, total_episodes, callback, progress_bar, on_step=on_step) as loop:
+            while not loop.finished:
+                loop.run(self.cfg.n_steps)
+                self._update({k: np.array(v) for k, v in rows.items()})
+                for v in rows.values():
+                    v.clear()
         return self
 
 

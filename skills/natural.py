@@ -36,9 +36,10 @@ solution ``F⁺∇J`` and ``ridge = λ > 0`` solves ``(F + λI)x = ∇J`` (:func
   and the returns each carry ``γ^t``), which differs from ``F⁻¹∇J`` unless the
   compatible approximation of the advantage is exact.
 
-Both are :class:`options.core.protocol.Learner` s: ``learn`` samples episodes with the
-policy's generator and updates every ``episodes_per_update`` of them (a batch cut short
-by the budget or the callback is updated on as it is); ``predict(observation, action_masks=mask)`` is the
+Both are :class:`options.core.protocol.Learner` s: ``learn`` samples episodes in the one
+primitive-level loop (:class:`options.core.rollout.PrimitiveLoop`) with the policy's generator
+and updates every ``episodes_per_update`` of them (a batch cut short by the budget or the
+callback is updated on as it is); ``predict(observation, action_masks=mask)`` is the
 policy's mode or a sample; the statistics are those of :mod:`skills.gradients`
 (``return`` = ``Σ_t γ^t r_t``, plus ``reward_sum`` = ``Σ_t r_t``).  ``save`` writes the
 configuration, the policy's parameters and its sampler state; ``load(path, env=env)``.
@@ -56,7 +57,9 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
-from options.core.protocol import Budget, Callback, Learner, episode_stats
+from options.core.protocol import Budget, Callback, Learner
+from options.core.rollout import PrimitiveLoop
+from options.core.transition import Transition
 from options.core.checks import check_count, check_gamma, check_positive
 from options.core.values import discounted_returns
 
@@ -252,7 +255,7 @@ class NaturalPGConfig(NaturalConfig):
 
 
 class _NaturalLearner(Learner):
-    """Shared: sampling episodes under a budget, the update ``θ ← θ + α·direction``, ``predict``, save/load."""
+    """Shared: sampling episodes in the primitive loop, the update ``θ ← θ + α·direction``, ``predict``, save/load."""
 
     version = 1
     cfg: NaturalConfig
@@ -277,25 +280,11 @@ class _NaturalLearner(Learner):
         """``(action, None)``: the policy's mode (or a sample) at ``observation``, among the actions ``mask`` allows."""
         return self.policy.act(observation, deterministic=deterministic, mask=mask), None
 
-    def _episode(self, budget: Budget) -> tuple[Episode, dict[str, Any]]:
-        obs, _ = self.env.reset(seed=self._reset_seed())
-        rows: tuple[list, list, list] = ([], [], [])
-        left = budget.steps_left
-        while True:
-            with torch.no_grad():
-                a = self.policy.sample(torch.as_tensor(np.asarray(obs, dtype=float), dtype=torch.float64)[None])[0]
-            action = self.policy.to_action(a)
-            nxt, r, term, trunc, _ = self.env.step(action)
-            for row, value in zip(rows, (np.asarray(obs, dtype=float), action, float(r))):
-                row.append(value)
-            cut = left is not None and len(rows[2]) >= left
-            if term or trunc or cut:
-                break
-            obs = nxt
-        ep = Episode(np.array(rows[0]), np.array(rows[1]), np.array(rows[2]))
-        ret = float(np.sum(self.cfg.gamma ** np.arange(len(ep.rewards)) * ep.rewards))
-        return ep, episode_stats(len(ep.rewards), len(ep.rewards), ret, bool(term), not term and bool(trunc or cut),
-                                 reward_sum=float(ep.rewards.sum()))
+    def _act(self, obs: Any) -> tuple[Any, None]:
+        """``(action, None)``: the policy's sample at ``obs``."""
+        with torch.no_grad():
+            a = self.policy.sample(torch.as_tensor(np.asarray(obs, dtype=float), dtype=torch.float64)[None])[0]
+        return self.policy.to_action(a), None
 
     def _update(self, batch: list[Episode]) -> None:
         self.policy.set_params(self.policy.get_params() + self.cfg.lr * self.direction(batch))
@@ -303,23 +292,23 @@ class _NaturalLearner(Learner):
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> _NaturalLearner:
         """Sample episodes on ``env`` and update every ``episodes_per_update`` of them (see the module docstring)."""
-        budget = Budget(total_steps, total_episodes)
-        bar = budget.progress_bar(progress_bar, type(self).__name__)
         self.env = env
+        budget = Budget(total_steps, total_episodes)
         batch: list[Episode] = []
-        try:
-            while not budget.spent:
-                episode, stats = self._episode(budget)
-                budget.advance(bar, len(episode.rewards))
-                batch.append(episode)
-                stop = self._finish_episode(stats, callback)
-                if len(batch) == self.cfg.episodes_per_update or budget.spent or stop:
-                    self._update(batch)
-                    batch = []
-                if stop:
-                    break
-        finally:
-            bar.close()
+
+        def on_episode(transitions: list[Transition], stats: dict[str, Any]) -> None:
+            batch.append(Episode(np.array([np.asarray(t.obs, dtype=float) for t in transitions]),
+                                 np.array([t.action for t in transitions]),
+                                 np.array([t.reward for t in transitions])))
+            if len(batch) == self.cfg.episodes_per_update or budget.spent:
+                self._update(batch)
+                batch.clear()
+
+        with PrimitiveLoop(self, env, self.cfg.gamma, budget, self._act, on_episode=on_episode,
+                           callback=callback, progress_bar=progress_bar) as loop:
+            loop.run()
+        if batch:                                   # cut short by the callback
+            self._update(batch)
         return self
 
     def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
