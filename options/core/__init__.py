@@ -3,6 +3,7 @@
 * :mod:`options.core.transition` — the one transition type ``(obs, action, reward, next_obs, discount,
   terminated, truncated)`` with its duration ``k``, for primitive steps and options alike;
 * :mod:`options.core.protocol` — the learner protocol (stable-baselines3's verbs) and its base class;
+* :mod:`options.core.rollout` — the one primitive-level loop of every learner over primitive actions;
 * :mod:`options.core.checkpoint` — the checkpoint format and its one save/load path;
 * :mod:`options.core.values` and :mod:`options.core.representations` — the Monte-Carlo and TD
   estimators shared by every level, over tabular or linear representations;
