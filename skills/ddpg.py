@@ -33,8 +33,9 @@ nets 400-300; batch 256, stable-baselines3's default) except ``learning_starts``
 (the zoo's 10 000 assumes its 20 000-step budget).
 
 Protocol (:mod:`options.core.protocol`): ``learn`` runs the one primitive-level loop
-(:class:`options.core.rollout.PrimitiveLoop`), learning after every step, and spends exactly ``total_steps`` steps (the
-episode in which it runs out is cut, ``truncated``) or ``total_episodes`` episodes; each
+(:class:`options.core.rollout.PrimitiveLoop`), learning after every step, and spends
+exactly ``total_steps`` steps (the episode in which it runs out is cut, ``truncated``)
+or ``total_episodes`` episodes; each
 call starts a fresh episode, the first of the learner's life with ``reset(seed=seed)``.
 Per-episode statistics: ``steps`` = ``decisions``, ``return`` = ``Σ_t γ^t r_t``,
 ``success`` = terminated, ``truncated``, and ``reward_sum`` = ``Σ_t r_t``.  ``predict``

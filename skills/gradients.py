@@ -124,9 +124,10 @@ class _PolicyGradient(Learner):
     def _loop(self, env: Any, total_steps: int | None, total_episodes: int | None, callback: Callback | None,
               progress_bar: bool, **hooks: Any) -> PrimitiveLoop:
         """The :class:`~options.core.rollout.PrimitiveLoop` of one ``learn`` call on ``env``, acting by :meth:`_act`."""
+        budget = Budget(total_steps, total_episodes)
         self.env = env
-        return PrimitiveLoop(self, env, self.gamma, Budget(total_steps, total_episodes), self._act,
-                             callback=callback, progress_bar=progress_bar, **hooks)
+        return PrimitiveLoop(self, env, self.gamma, budget, self._act, callback=callback, progress_bar=progress_bar,
+                             **hooks)
 
     # ------------------------------------------------------------------ save / load
     def _config(self) -> dict[str, Any]:

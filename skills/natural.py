@@ -292,8 +292,8 @@ class _NaturalLearner(Learner):
     def learn(self, env: Any, total_steps: int | None = None, total_episodes: int | None = None,
               callback: Callback | None = None, progress_bar: bool = False) -> _NaturalLearner:
         """Sample episodes on ``env`` and update every ``episodes_per_update`` of them (see the module docstring)."""
-        self.env = env
         budget = Budget(total_steps, total_episodes)
+        self.env = env
         batch: list[Episode] = []
 
         def on_episode(transitions: list[Transition], stats: dict[str, Any]) -> None:

@@ -91,6 +91,7 @@ class PrimitiveLoop:
         self._new_episode()
 
     def _new_episode(self) -> None:
+        """Zero the open episode's counts: ``episode_steps`` (its steps so far), its return and reward sum."""
         self.episode_steps, self._ret, self._disc, self._reward_sum = 0, 0.0, 1.0, 0.0
 
     @property
