@@ -135,7 +135,7 @@ class OptionLearner(Learner):
 
         def episode() -> dict[str, Any]:
             self.begin_episode()
-            return run_decisions(env, self.act, self.observe, seed=self._reset_seed(), max_steps=budget.steps_left)
+            return run_decisions(env, self.act, self.observe, seed=self.next_reset_seed(), max_steps=budget.steps_left)
 
         self._learn_episodes(budget, episode, callback, progress_bar)
         return self

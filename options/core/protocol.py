@@ -212,11 +212,11 @@ class Learner(ABC):
         env = getattr(self, "env", None)
         return 0 if env is None else env_observation_ndim(env)
 
-    def _reset_seed(self) -> int | None:
+    def next_reset_seed(self) -> int | None:
         """The seed of the next world reset: the learner's seed for its first episode, then ``None``."""
         return self.seed if self.num_episodes == 0 else None
 
-    def _finish_episode(self, stats: dict[str, Any], callback: Callback | None) -> bool:
+    def record_episode(self, stats: dict[str, Any], callback: Callback | None) -> bool:
         """Record an episode's statistics; ``True`` if ``callback`` asks to stop (returns ``False``)."""
         self.episode_stats.append(stats)
         self.num_timesteps += int(stats["steps"])
@@ -227,13 +227,13 @@ class Learner(ABC):
                         progress_bar: bool) -> None:
         """The episode loop of ``learn``: ``episode()`` (one episode within ``budget``; its statistics) until
         the budget is spent or ``callback`` stops, each counted on ``budget``, its bar and
-        :meth:`_finish_episode`."""
+        :meth:`record_episode`."""
         bar = budget.progress_bar(progress_bar, type(self).__name__)
         try:
             while not budget.spent:
                 stats = episode()
                 budget.advance(bar, stats["steps"])
-                if self._finish_episode(stats, callback):
+                if self.record_episode(stats, callback):
                     break
         finally:
             bar.close()

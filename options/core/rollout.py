@@ -13,12 +13,12 @@ or a rollout of ``n`` steps::
 
 One step, for every learner alike::
 
-    if no episode is open:  obs = env.reset(seed=learner._reset_seed())
+    if no episode is open:  obs = env.reset(seed=learner.next_reset_seed())
     action, extra = act(obs)
     obs', r, terminated, truncated = env.step(to_env(action))
     t = Transition.step(obs, action, r, obs', γ, terminated, truncated or cut)
     on_step(t, extra)
-    if t.done:  budget.advance(bar, steps);  on_episode(transitions, stats);  learner._finish_episode(stats, callback)
+    if t.done:  budget.advance(bar, steps);  on_episode(transitions, stats);  learner.record_episode(stats, callback)
 
 The three shapes of learner:
 
@@ -66,8 +66,8 @@ callback sees its statistics."""
 class PrimitiveLoop:
     """The loop over primitive steps of one ``learn`` call (see the module docstring).
 
-    ``learner`` gives the reset seeds (:meth:`~options.core.protocol.Learner._reset_seed`)
-    and records the statistics (:meth:`~options.core.protocol.Learner._finish_episode`);
+    ``learner`` gives the reset seeds (:meth:`~options.core.protocol.Learner.next_reset_seed`)
+    and records the statistics (:meth:`~options.core.protocol.Learner.record_episode`);
     ``gamma`` discounts the transitions and the returns; ``budget`` is the ``learn`` call's
     :class:`~options.core.protocol.Budget`; ``to_env(action)`` is what the world is sent
     (default: the action itself).  The episode's transitions are kept only for
@@ -115,7 +115,7 @@ class PrimitiveLoop:
     def step(self) -> Transition:
         """One step (resetting the world first when no episode is open); finishes the episode it ends."""
         if self.obs is None:
-            self.obs, _ = self.env.reset(seed=self.learner._reset_seed())
+            self.obs, _ = self.env.reset(seed=self.learner.next_reset_seed())
         obs = self.obs
         action, extra = self.act(obs)
         nxt, r, terminated, truncated, _ = self.env.step(action if self.to_env is None else self.to_env(action))
@@ -144,7 +144,7 @@ class PrimitiveLoop:
         self.budget.advance(self.bar, stats["steps"])
         if self.on_episode is not None:
             self.on_episode(episode, stats)
-        self.stopped = self.learner._finish_episode(stats, self.callback)
+        self.stopped = self.learner.record_episode(stats, self.callback)
 
     def close(self) -> None:
         """Close the progress bar."""

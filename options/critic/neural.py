@@ -23,7 +23,7 @@ termination and so also in the critic's target, ``λ_H`` (``entropy_reg``) the e
 weight.  After the update the running option ends with probability ``β(s′, ω)`` and a new one
 is drawn ε-greedily on ``Q_Ω(s′, ·)``.
 
-Episodes: each starts with ``env.reset(seed=self._reset_seed())`` — the
+Episodes: each starts with ``env.reset(seed=self.next_reset_seed())`` — the
 learner's seed for its first episode ever, ``None`` afterwards, so the env
 continues its own generator (a learner loaded with a copy of the env taken at
 save time continues identically).  Options, terminations and actions are drawn
@@ -188,7 +188,7 @@ class TorchOptionCritic(Learner):
             while not budget.spent:
                 left = budget.steps_left
                 limit = cfg.max_steps if left is None else min(cfg.max_steps, left)
-                obs, _ = self.env.reset(seed=self._reset_seed())
+                obs, _ = self.env.reset(seed=self.next_reset_seed())
                 x = self._tensor(obs)
                 q, beta, logits = net(x)
                 o = self._choose(q.detach())
@@ -224,7 +224,7 @@ class TorchOptionCritic(Learner):
                         o = self._choose(q.detach())
                 budget.advance(bar, steps)
                 stats = episode_stats(steps, 1 + switches, ret, t.terminated, t.truncated, switches=switches)
-                if self._finish_episode(stats, callback):
+                if self.record_episode(stats, callback):
                     break
         return self
 

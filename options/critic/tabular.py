@@ -403,7 +403,7 @@ class TabularOptionCritic(Learner):
                         s = s2
                     budget.advance(bar, steps)
                     stats = episode_stats(steps, 1 + switches, ret, done, not done, switches=switches)
-                    if self._finish_episode(stats, callback):
+                    if self.record_episode(stats, callback):
                         break
         finally:
             self.q_u, self.q_omega = np.array(qu), np.array(qo)
