@@ -25,7 +25,6 @@ variant that weighs late decisions as much as early ones).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -34,11 +33,12 @@ from typing import Any
 import numpy as np
 
 from .core import checkpoint
+from .core.saveable import embed, embedded
 from .models import OptionModels
 from .core.protocol import check_mask
 from .smdp import OptionLearner
 from .core.transition import Transition
-from .core.values import Estimator, discounted_returns, load_estimator
+from .core.values import Estimator, discounted_returns
 
 __all__ = ["SoftmaxOptionPolicy", "OptionPolicyGradient", "OptionPGConfig", "policy_values"]
 
@@ -135,7 +135,9 @@ class OptionPolicyGradient(OptionLearner):
     """
 
     kind = "learner.option_pg"
-    version = 2
+    version = 3
+    reads = (2,)
+    """Version 2 kept the baseline in a second file, ``<path>.baseline.npz``; :meth:`_upgrade` folds it in."""
 
     def __init__(self, n_options: int, n_states: int | None = None,
                  features: Callable[[Any], np.ndarray] | None = None, n_features: int | None = None,
@@ -218,42 +220,53 @@ class OptionPolicyGradient(OptionLearner):
                 self.baseline.update(t)
         return adv
 
-    # -- persistence
-    def save(self, path: str | os.PathLike) -> Path:
-        """Save ``θ``, the configuration and the generator state; a baseline goes to ``<path>.baseline.npz``."""
-        out = super().save(path)
-        if self.baseline is not None:
-            self.baseline.save(_baseline_path(out))
-        return out
-
-    @classmethod
-    def load(cls, path: str | os.PathLike, features: Callable[[Any], np.ndarray] | None = None,
-             baseline_features: Callable[[Any], np.ndarray] | None = None) -> OptionPolicyGradient:
-        """Load a saved learner; a linear policy (or linear baseline) needs its feature function again."""
-        p = Path(path)
-        stored = p if p.suffix == ".npz" else p.with_name(p.name + ".npz")
-        return super().load(path, features=features, baseline_features=baseline_features,
-                            baseline_path=_baseline_path(stored))
-
+    # -- persistence: one file, θ, the configuration, the generator state and the baseline under ``baseline/…``
     def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         cfg = asdict(self.config) | {"n_options": self.policy.n_options, "tabular": self.policy.tabular,
-                                     "n_weights": self.policy.n_weights, "baseline": self.baseline is not None}
-        return cfg, {"theta": self.policy.theta}
+                                     "n_weights": self.policy.n_weights}
+        arrays = {"theta": self.policy.theta}
+        baseline = None
+        if self.baseline is not None:
+            baseline, parts = embed(self.baseline, "baseline")
+            arrays |= parts
+        return cfg | {"baseline": baseline}, arrays
 
     @classmethod
-    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> OptionPolicyGradient:
+    def _upgrade(cls, version: int, config: dict[str, Any], arrays: dict[str, np.ndarray],
+                 path: Path | None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """Version 2 → 3: the baseline's second file, ``<path>.baseline.npz``, folded in under ``baseline/``."""
+        config = dict(config)
+        if not isinstance(config.get("baseline"), bool):
+            raise checkpoint.CheckpointError("config 'baseline' of a version 2 checkpoint must be a boolean")
+        if not config["baseline"]:
+            return config | {"baseline": None}, arrays
+        second = None if path is None else _baseline_path(path)
+        if second is None or not second.exists():
+            raise checkpoint.CheckpointError(
+                f"written by version 2, which kept the baseline in a second file, {second}; that file is missing "
+                f"(load the pair where they were saved together, or save again for one file)")
+        meta, own = checkpoint.load(second)
+        return (config | {"baseline": {k: meta[k] for k in ("kind", "version", "config")}},
+                arrays | {f"baseline/{k}": v for k, v in own.items()})
+
+    @classmethod
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray],
+                    features: Callable[[Any], np.ndarray] | None = None,
+                    baseline_features: Callable[[Any], np.ndarray] | None = None) -> OptionPolicyGradient:
+        """A linear policy (or linear baseline) needs its feature function again (``features=``,
+        ``baseline_features=``)."""
         cfg = dict(config)
-        features = code.get("features")
         checkpoint.size(cfg, "n_weights"), checkpoint.size(cfg, "n_options")
-        if not isinstance(cfg.get("tabular"), bool) or not isinstance(cfg.get("baseline"), bool):
-            raise checkpoint.CheckpointError("config 'tabular' and 'baseline' must be booleans")
+        if not isinstance(cfg.get("tabular"), bool):
+            raise checkpoint.CheckpointError("config 'tabular' must be a boolean")
         tabular, n_w = cfg.pop("tabular"), cfg.pop("n_weights")
         if not tabular and features is None:
             raise checkpoint.CheckpointError("the checkpoint holds a linear policy; pass features= "
                                              "(the feature function is code)")
         kw = {"n_states": n_w} if tabular else {"features": features, "n_features": n_w}
-        baseline = load_estimator(code["baseline_path"], features=code.get("baseline_features")) \
-            if cfg.pop("baseline") else None
+        saved = cfg.pop("baseline")
+        baseline = None if saved is None else embedded(Estimator.registry, saved, arrays, "baseline",
+                                                       features=baseline_features)
         learner = cls(cfg.pop("n_options"), alpha=cfg["alpha"], discount_weighting=cfg["discount_weighting"],
                       seed=cfg["seed"], baseline=baseline, **kw)
         learner.policy.theta = checkpoint.table(arrays, "theta", learner.policy.theta.shape)
@@ -261,7 +274,8 @@ class OptionPolicyGradient(OptionLearner):
 
 
 def _baseline_path(path: Path) -> Path:
-    return path.with_name(path.name[:-len(".npz")] + ".baseline.npz")
+    """Where a version 2 checkpoint ``<name>.npz`` kept its baseline: ``<name>.baseline.npz``."""
+    return path.with_name(path.name.removesuffix(".npz") + ".baseline.npz")
 
 
 def policy_values(probs: np.ndarray, models: OptionModels, terminal: np.ndarray) -> np.ndarray:

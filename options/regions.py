@@ -37,9 +37,7 @@ hallway options (one per room and hallway of that room, in the order of
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Iterable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -47,6 +45,7 @@ import numpy as np
 from worlds.layout import Cell, Layout
 
 from .core import checkpoint
+from .core.saveable import Checkpointable
 
 Position = tuple[int, int] | Callable[[Any], Sequence[float]]
 
@@ -221,7 +220,7 @@ def in_box(x0: float, y0: float, x1: float, y1: float, position: Position = (0, 
 
 
 # ---------------------------------------------------------------- learned regions
-class LogisticRegion(Region):
+class LogisticRegion(Region, Checkpointable):
     """A learned region: ``P(inside | obs) = σ(w·x(obs) + b)``; inside when ``P ≥ threshold``.
 
     :meth:`fit` maximises the L2-penalised log-likelihood
@@ -291,30 +290,22 @@ class LogisticRegion(Region):
         pred = np.array([self(o) for o in observations])
         return float(np.mean(pred == np.asarray(labels, dtype=bool)))
 
-    def save(self, path: str | os.PathLike) -> Path:
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         """Weights, bias, threshold and name (:mod:`options.core.checkpoint`); the feature function is code."""
-        return checkpoint.save(path, self.kind, self.version, {"name": self.name, "bias": self.bias,
-                                                               "threshold": self.threshold},
-                               {"weights": self.weights})
+        return {"name": self.name, "bias": self.bias, "threshold": self.threshold}, {"weights": self.weights}
 
     @classmethod
-    def load(cls, path: str | os.PathLike, features: Callable[[Any], np.ndarray] | None = None) -> LogisticRegion:
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        cfg = meta["config"]
-        try:
-            weights = checkpoint.table(arrays, "weights")
-            if weights.ndim != 1:
-                raise checkpoint.CheckpointError(f"weights must be 1-d, got shape {weights.shape}")
-            for key in ("bias", "threshold"):
-                if isinstance(cfg.get(key), bool) or not isinstance(cfg.get(key), (int, float)):
-                    raise checkpoint.CheckpointError(f"config {key!r} must be a number")
-            if not isinstance(cfg.get("name"), str):
-                raise checkpoint.CheckpointError("config 'name' must be a string")
-            return cls(cfg["name"], weights, cfg["bias"], features, cfg["threshold"])
-        except checkpoint.CheckpointError as e:
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e})") from None
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError) as e:
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e!r})") from None
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray],
+                    features: Callable[[Any], np.ndarray] | None = None) -> LogisticRegion:
+        weights = checkpoint.table(arrays, "weights")
+        if weights.ndim != 1:
+            raise checkpoint.CheckpointError(f"weights must be 1-d, got shape {weights.shape}")
+        for key in ("bias", "threshold"):
+            if isinstance(config.get(key), bool) or not isinstance(config.get(key), (int, float)):
+                raise checkpoint.CheckpointError(f"config {key!r} must be a number")
+        if not isinstance(config.get("name"), str):
+            raise checkpoint.CheckpointError("config 'name' must be a string")
+        return cls(config["name"], weights, config["bias"], features, config["threshold"])
 
 
 # ---------------------------------------------------------------- hallway options

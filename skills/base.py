@@ -13,19 +13,20 @@ black-box search::
 ``options`` never imports ``skills``: any object with ``act`` (and optionally
 ``reset``) can be an option's policy.  :class:`Skill` is the base class that
 supplies parameter scaling and versioned save/load through
-:mod:`options.core.checkpoint`; subclasses declare ``kind``/``version`` and
-implement ``get_params``/``set_params``, ``config`` and ``from_config``.
+:class:`options.core.saveable.Checkpointable` (one :mod:`options.core.checkpoint` file);
+subclasses declare ``kind``/``version`` and implement ``get_params``/``set_params``,
+``config`` and ``from_config`` (and ``state_arrays``/``load_state_arrays`` where the
+flat parameters are not all their state).
 """
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 from options.core import checkpoint
+from options.core.saveable import Checkpointable
 
 
 @runtime_checkable
@@ -35,8 +36,8 @@ class SkillLike(Protocol):
     def act(self, obs: Any) -> Any: ...
 
 
-class Skill:
-    """Base class of parameterised skills with flat parameters and versioned save/load."""
+class Skill(Checkpointable):
+    """Base class of parameterised skills with flat parameters, on the one save/load base."""
 
     kind: ClassVar[str] = "skill"
     version: ClassVar[int] = 1
@@ -87,28 +88,13 @@ class Skill:
     def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         self.set_params(checkpoint.table(arrays, "params"))
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Save config and parameters (see :mod:`options.core.checkpoint`)."""
-        return checkpoint.save(path, self.kind, self.version, self.config(), self.state_arrays())
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The config and the state arrays (see :mod:`options.core.checkpoint`)."""
+        return self.config(), self.state_arrays()
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> Skill:
-        """Load a skill saved by :meth:`save`; a wrong kind or version raises ``CheckpointError``."""
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        try:
-            checkpoint.check_sizes(meta["config"])     # sizes from the config, before anything is built
-            skill = cls.from_config(meta["config"])
-        except checkpoint.CheckpointError as e:
-            raise checkpoint.CheckpointError(f"{path}: config does not describe a {cls.kind} ({e})") from None
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, RuntimeError,
-                ZeroDivisionError) as e:
-            raise checkpoint.CheckpointError(f"{path}: config does not describe a {cls.kind} "
-                                             f"({type(e).__name__}: {e})") from None
-        try:
-            skill.load_state_arrays(arrays)
-        except checkpoint.CheckpointError as e:
-            raise checkpoint.CheckpointError(f"{path}: parameters do not fit a {cls.kind} ({e})") from None
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, RuntimeError) as e:
-            raise checkpoint.CheckpointError(f"{path}: parameters do not fit a {cls.kind} "
-                                             f"({type(e).__name__}: {e})") from None
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray]) -> Skill:
+        """A skill built by :meth:`from_config`, its state arrays restored; nothing is code."""
+        skill = cls.from_config(config)
+        skill.load_state_arrays(arrays)
         return skill

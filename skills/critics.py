@@ -5,16 +5,14 @@
   termination; see :class:`options.core.transition.Transition`).
 * :func:`estimator_state` / :func:`estimator_from_state` — a baseline or critic as
   ``(config, arrays)`` inside a learner's checkpoint: a :class:`TorchCritic` (network
-  and Adam state), an :mod:`options.core.values` estimator (its own checkpoint, embedded:
-  kind, config and arrays), or any other object with ``value``/``update``, which is
-  code and must be passed again to ``load``.
+  and Adam state), an :mod:`options.core.values` estimator (its own state, embedded with
+  :func:`options.core.saveable.embed`: kind, version, config and arrays), or any other
+  object with ``value``/``update``, which is code and must be passed again to ``load``.
 """
 
 from __future__ import annotations
 
-import tempfile
 from collections.abc import Callable, Sequence
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -23,7 +21,8 @@ import torch
 from options.core import checkpoint
 from options.core.protocol import load_optimizer_state, optimizer_state
 from options.core.transition import Transition
-from options.core.values import Estimator, load_estimator
+from options.core.saveable import embed, embedded
+from options.core.values import Estimator
 
 from .policies import mlp
 
@@ -91,10 +90,8 @@ def estimator_state(estimator: Any, name: str) -> tuple[dict[str, Any] | None, d
         config, arrays = estimator.state(name)
         return {"type": "torch_critic", **config}, arrays
     if isinstance(estimator, Estimator):
-        with tempfile.TemporaryDirectory() as d:
-            meta, arrays = checkpoint.load(estimator.save(Path(d) / name))
-        return ({"type": "estimator", "kind": meta["kind"], "version": meta["version"], "config": meta["config"]},
-                {f"{name}/{k}": v for k, v in arrays.items()})
+        config, arrays = embed(estimator, name)
+        return {"type": "estimator", **config}, arrays
     return {"type": "code", "class": type(estimator).__qualname__}, {}
 
 
@@ -114,15 +111,7 @@ def estimator_from_state(config: dict[str, Any] | None, arrays: dict[str, np.nda
     if not isinstance(config, dict):
         raise checkpoint.CheckpointError(f"the {name} config must be an object or null")
     if config["type"] == "estimator":
-        if not (isinstance(config["kind"], str) and isinstance(config["version"], int)
-                and not isinstance(config["version"], bool) and isinstance(config["config"], dict)):
-            raise checkpoint.CheckpointError(f"the {name} config needs a string kind, an integer version "
-                                             f"and a config object")
-        prefix = f"{name}/"
-        own = {k[len(prefix):]: v for k, v in arrays.items() if k.startswith(prefix)}
-        with tempfile.TemporaryDirectory() as d:
-            path = checkpoint.save(Path(d) / name, config["kind"], config["version"], config["config"], own)
-            return load_estimator(path, features=features)
+        return embedded(Estimator.registry, config, arrays, name, features=features)
     if config["type"] == "code":
         raise ValueError(f"the {name} was a {config['class']} (code, not saved): pass it again as {name}=")
     raise ValueError(f"unknown {name} type {config['type']!r}")

@@ -50,10 +50,8 @@ test loops over that registry, so a learner added without a conformance case fai
 from __future__ import annotations
 
 import math
-import os
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections.abc import Callable
-from pathlib import Path
 from typing import Any, ClassVar, TypedDict
 
 import numpy as np
@@ -61,6 +59,7 @@ from tqdm.auto import tqdm
 
 from . import checkpoint
 from .checks import check_count, check_natural
+from .saveable import Checkpointable
 
 __all__ = [
     "Learner", "EpisodeStats", "Callback", "STATS_KEYS", "Budget", "episode_stats", "registered", "check_mask",
@@ -132,11 +131,12 @@ def registered() -> dict[str, type[Learner]]:
     return dict(sorted(_REGISTRY.items()))
 
 
-class Learner(ABC):
-    """The base of every learner: the shared verbs, statistics, callback rule and save/load.
+class Learner(Checkpointable):
+    """The base of every learner: the shared verbs, statistics, callback rule, on the one save/load base.
 
     Subclasses set ``kind`` (the checkpoint kind) and ``version``, and implement
-    :meth:`learn`, :meth:`_predict` (which :meth:`predict` calls), :meth:`_get_state` and :meth:`_from_state`.
+    :meth:`learn`, :meth:`_predict` (which :meth:`predict` calls), :meth:`_get_state` and :meth:`_from_state`
+    (save and load are :class:`~options.core.saveable.Checkpointable`'s).
     They call :meth:`_init_protocol` in ``__init__``.
     """
 
@@ -239,58 +239,38 @@ class Learner(ABC):
             bar.close()
 
     # ------------------------------------------------------------------ save / load
-    @abstractmethod
-    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
-        """``(config, arrays)``: everything :meth:`_from_state` needs besides code."""
-
-    @classmethod
-    @abstractmethod
-    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> Learner:
-        """Rebuild a learner from :meth:`_get_state`'s output (and the code passed to :meth:`load`)."""
-
-    def save(self, path: str | os.PathLike) -> Path:
-        """Write the learner to ``path`` (``.npz`` appended if missing); returns the file written."""
+    # save(path) and load(path, **code) are Checkpointable's; a learner gives _get_state / _from_state,
+    # and this base adds (and restores) the generator state, the counters and the statistics.
+    def _checkpoint_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
         config, arrays = self._get_state()
         config = dict(config) | {"__protocol__": {
             "seed": self.seed, "rng_state": _jsonable_state(self.rng.bit_generator.state),
             "num_timesteps": self.num_timesteps, "num_episodes": self.num_episodes,
             "episode_stats": [_jsonable_stats(s) for s in self.episode_stats]}}
-        return checkpoint.save(path, self.kind, self.version, config, arrays)
+        return config, arrays
 
     @classmethod
-    def load(cls, path: str | os.PathLike, **code: Any) -> Learner:
-        """A learner saved by :meth:`save`; code it needs (``features=``, ``options=``, ``env=``) as keywords."""
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        config = dict(meta["config"])
-        try:
-            proto = config.pop("__protocol__")
-            if not isinstance(proto, dict):
-                raise checkpoint.CheckpointError("__protocol__ must be an object")
-            checkpoint.check_sizes(config)           # sizes from the config, before anything is built
-            seed = proto["seed"]
-            if seed is not None and (not checkpoint._is_int(seed) or seed < 0):
-                raise checkpoint.CheckpointError(f"seed must be a non-negative integer or null, got {seed!r:.60}")
-            counters = {k: proto[k] for k in ("num_timesteps", "num_episodes")}
-            for k, v in counters.items():
-                if not checkpoint._is_int(v) or v < 0:
-                    raise checkpoint.CheckpointError(f"{k} must be a non-negative integer, got {v!r:.60}")
-            if not isinstance(proto["episode_stats"], list) or \
-                    not all(isinstance(s, dict) for s in proto["episode_stats"]):
-                raise checkpoint.CheckpointError("episode_stats must be a list of objects")
-            learner = cls._from_state(config, arrays, **code)
-            learner.seed = seed
-            checkpoint.set_generator_state(learner.rng, proto["rng_state"])
-            learner.num_timesteps = counters["num_timesteps"]
-            learner.num_episodes = counters["num_episodes"]
-            learner.episode_stats = [dict(s) for s in proto["episode_stats"]]
-        except checkpoint.CheckpointError as e:
-            if str(e).startswith(str(path)):
-                raise
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.__name__} ({e})") from None
-        except (KeyError, TypeError, ValueError, IndexError, RuntimeError, AttributeError, OSError,
-                OverflowError, ZeroDivisionError) as e:
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.__name__} "
-                                             f"({type(e).__name__}: {e})") from None
+    def _restore(cls, config: dict[str, Any], arrays: dict[str, np.ndarray], **code: Any) -> Learner:
+        config = dict(config)
+        proto = config.pop("__protocol__")
+        if not isinstance(proto, dict):
+            raise checkpoint.CheckpointError("__protocol__ must be an object")
+        seed = proto["seed"]
+        if seed is not None and (not checkpoint._is_int(seed) or seed < 0):
+            raise checkpoint.CheckpointError(f"seed must be a non-negative integer or null, got {seed!r:.60}")
+        counters = {k: proto[k] for k in ("num_timesteps", "num_episodes")}
+        for k, v in counters.items():
+            if not checkpoint._is_int(v) or v < 0:
+                raise checkpoint.CheckpointError(f"{k} must be a non-negative integer, got {v!r:.60}")
+        if not isinstance(proto["episode_stats"], list) or \
+                not all(isinstance(s, dict) for s in proto["episode_stats"]):
+            raise checkpoint.CheckpointError("episode_stats must be a list of objects")
+        learner = super()._restore(config, arrays, **code)    # sizes checked, then _from_state
+        learner.seed = seed
+        checkpoint.set_generator_state(learner.rng, proto["rng_state"])
+        learner.num_timesteps = counters["num_timesteps"]
+        learner.num_episodes = counters["num_episodes"]
+        learner.episode_stats = [dict(s) for s in proto["episode_stats"]]
         return learner
 
 

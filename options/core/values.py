@@ -37,17 +37,17 @@ from __future__ import annotations
 
 import math
 import os
-from abc import ABC, abstractmethod
+from abc import abstractmethod
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
-from pathlib import Path
 from typing import Any, ClassVar
 
 import numpy as np
 
 from . import checkpoint
 from .checks import check_positive
+from .saveable import Checkpointable
 from .representations import Linear, ObservationError, Representation, Tabular, representation_from
 from .transition import Transition
 
@@ -129,7 +129,7 @@ def discounted_returns(rewards_or_transitions: Sequence[float] | Sequence[Transi
 # --------------------------------------------------------------------------- estimators
 
 
-class Estimator(ABC):
+class Estimator(Checkpointable):
     """Base of the value estimators: a representation, a config dataclass, versioned save/load."""
 
     kind: ClassVar[str]
@@ -174,32 +174,20 @@ class Estimator(ABC):
     def _load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:  # noqa: B027 (optional hook)
         """Restore learning state beyond the weights (default: none)."""
 
-    def save(self, path: str | os.PathLike) -> Path:
-        """Save the config, representation and learning state (episode state is not saved)."""
-        config = {"estimator": asdict(self.config), "representation": self.representation.describe()}
-        return checkpoint.save(path, self.kind, self.version, config, self._state_arrays())
+    def _get_state(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """The config, representation and learning state (episode state is not saved)."""
+        return {"estimator": asdict(self.config), "representation": self.representation.describe()}, \
+            self._state_arrays()
 
     @classmethod
-    def load(cls, path: str | os.PathLike, features: Callable[[Any], np.ndarray] | None = None) -> Estimator:
-        """Load an estimator saved by :meth:`save`; a :class:`Linear` one needs its ``features`` again."""
-        meta, arrays = checkpoint.load(path, kind=cls.kind, versions=(cls.version,))
-        return cls._from_checkpoint(path, meta, arrays, features)
-
-    @classmethod
-    def _from_checkpoint(cls, path, meta: dict[str, Any], arrays: dict[str, np.ndarray],
-                         features: Callable[[Any], np.ndarray] | None) -> Estimator:
-        try:
-            cfg = meta["config"]
-            checkpoint.check_sizes(cfg)                     # sizes from the config, before anything is built
-            if not isinstance(cfg["representation"], dict) or not isinstance(cfg["estimator"], dict):
-                raise checkpoint.CheckpointError("representation and estimator must be objects")
-            rep = representation_from(cfg["representation"], checkpoint.table(arrays, "weights"), features)
-            est = cls(rep, **cfg["estimator"])
-            est._load_state_arrays(arrays)
-        except checkpoint.CheckpointError as e:
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e})") from None
-        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, ZeroDivisionError) as e:
-            raise checkpoint.CheckpointError(f"{path}: does not describe a {cls.kind} ({e!r})") from None
+    def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray],
+                    features: Callable[[Any], np.ndarray] | None = None) -> Estimator:
+        """A :class:`Linear` estimator needs its ``features`` again (code is not saved)."""
+        if not isinstance(config["representation"], dict) or not isinstance(config["estimator"], dict):
+            raise checkpoint.CheckpointError("representation and estimator must be objects")
+        rep = representation_from(config["representation"], checkpoint.table(arrays, "weights"), features)
+        est = cls(rep, **config["estimator"])
+        est._load_state_arrays(arrays)
         return est
 
 
@@ -209,9 +197,7 @@ def load_estimator(path: str | os.PathLike, features: Callable[[Any], np.ndarray
     cls = Estimator.registry.get(meta.get("kind"))
     if cls is None:
         raise checkpoint.CheckpointError(f"{path}: holds a {meta.get('kind')!r}, not a value estimator")
-    if meta.get("version") != cls.version:
-        raise checkpoint.CheckpointError(f"{path}: {cls.kind} version {meta.get('version')!r}, supported [{cls.version}]")
-    return cls._from_checkpoint(path, meta, arrays, features)
+    return cls._from_checkpoint(path, meta, arrays, features=features)
 
 
 @dataclass(frozen=True)

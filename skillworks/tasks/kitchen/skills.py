@@ -535,12 +535,12 @@ def load_skill(path) -> KitchenSkill:
     """Load any kitchen skill saved by :meth:`Skill.save` (the file's kind picks the class)."""
     from options.core import checkpoint
 
-    meta = checkpoint.load(path)[0]
+    meta, arrays = checkpoint.load(path)
     cls = SKILL_CLASSES.get(meta.get("kind"))
     if cls is None:
         raise checkpoint.CheckpointError(f"{path}: holds {meta.get('kind')!r}, not a kitchen skill "
                                          f"({sorted(SKILL_CLASSES)})")
-    return cls.load(path)
+    return cls._from_checkpoint(path, meta, arrays)
 
 
 SKILL_SETS: dict[str, dict[str, type[KitchenSkill]]] = {
