@@ -96,5 +96,8 @@ class Skill(Checkpointable):
     def _from_state(cls, config: dict[str, Any], arrays: dict[str, np.ndarray]) -> Skill:
         """A skill built by :meth:`from_config`, its state arrays restored; nothing is code."""
         skill = cls.from_config(config)
-        skill.load_state_arrays(arrays)
+        try:
+            skill.load_state_arrays(arrays)
+        except (KeyError, TypeError, ValueError, IndexError, AttributeError, OverflowError, RuntimeError) as e:
+            raise checkpoint.CheckpointError(f"parameters do not fit a {cls.kind} ({type(e).__name__}: {e})") from None
         return skill

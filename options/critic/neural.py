@@ -35,7 +35,6 @@ or by ``learn``'s step budget.
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -250,8 +249,3 @@ class TorchOptionCritic(Learner):
         load_optimizer_state(learner.optimizer, opt_config, arrays)
         return learner
 
-    @classmethod
-    def load(cls, path: str | os.PathLike, *, env: Any) -> TorchOptionCritic:
-        """The learner saved at ``path`` (network, Adam state, generator, counters), on ``env``;
-        :class:`~options.core.checkpoint.CheckpointError` if the file is not such a learner or does not fit ``env``."""
-        return super().load(path, env=env)

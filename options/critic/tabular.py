@@ -52,7 +52,6 @@ Episodes: ``s0 ~ d0`` (:func:`~options.critic.theory.start_distribution`), then
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -422,8 +421,3 @@ class TabularOptionCritic(Learner):
             setattr(learner, name, checkpoint.table(arrays, name, getattr(learner, name).shape))
         return learner
 
-    @classmethod
-    def load(cls, path: str | os.PathLike, *, env: Any) -> TabularOptionCritic:
-        """The learner saved at ``path``, on ``env`` (same size); :class:`~options.core.checkpoint.CheckpointError`
-        if the file is not such a learner or does not fit ``env``."""
-        return super().load(path, env=env)
