@@ -294,7 +294,8 @@ def natural_pendulum(seed: int = 0, seeds: int = 5, progress: bool = False) -> d
 
 
 def seds_hallway(seed: int = 0, seeds: int = 5, progress: bool = False) -> dict[str, Any]:
-    """The SEDS and DMP hallway skills' success fractions from held-out, far and door starts (:mod:`skillworks.tasks.hallway.seds`)."""
+    """The SEDS and DMP hallway skills' success fractions from held-out, far and door starts
+    (:mod:`skillworks.tasks.hallway.seds`)."""
     out = run_seds(SedsHallwayConfig(seeds=seeds, seed=seed), progress=progress)
     return {k: v for k, v in out.items() if k.endswith(("_success", "_starts")) or k == "seds_fit_error_mean"}
 
