@@ -105,7 +105,7 @@ class Checkpointable(ABC):
         A file of another kind, of a version this class does not read, or whose config or arrays do not
         describe a ``cls`` raises :class:`~options.core.checkpoint.CheckpointError`.
         """
-        cls._check_code(code)
+        cls._check_code(code)                               # before the file is read
         meta, arrays = checkpoint.load(path, kind=cls.kind)
         return cls._from_checkpoint(path, meta, arrays, **code)
 
