@@ -76,7 +76,8 @@ def save(path: str | os.PathLike, kind: str, version: int, config: dict[str, Any
     return path
 
 
-def _is_int(value: Any) -> bool:
+def is_int(value: Any) -> bool:
+    """``value`` is an ``int`` and not a ``bool`` (the check of every integer field)."""
     return isinstance(value, int) and not isinstance(value, bool)
 
 
@@ -85,7 +86,7 @@ def size(config: dict[str, Any], key: str, limit: int = MAX_SIZE, minimum: int =
     if not isinstance(config, dict) or key not in config:
         raise CheckpointError(f"config has no {key!r}")
     value = config[key]
-    if not _is_int(value):
+    if not is_int(value):
         raise CheckpointError(f"config {key!r} must be an integer, got {type(value).__name__} {value!r:.60}")
     if not minimum <= value <= limit:
         raise CheckpointError(f"config {key!r} = {value} is outside [{minimum}, {limit}]")
@@ -275,10 +276,10 @@ def load(path: str | os.PathLike, kind: str | None = None, versions: tuple[int, 
     except (UnicodeDecodeError, ValueError, RecursionError) as e:
         raise CheckpointError(f"{path}: corrupted metadata ({e})") from None
     if not (isinstance(meta, dict) and isinstance(meta.get("kind"), str)
-            and _is_int(meta.get("version")) and isinstance(meta.get("config"), dict)):
+            and is_int(meta.get("version")) and isinstance(meta.get("config"), dict)):
         raise CheckpointError(f"{path}: corrupted metadata (need an object with kind, an integer version "
                               f"and config)")
-    if not _is_int(meta.get("format")) or meta.get("format") != FORMAT:
+    if not is_int(meta.get("format")) or meta.get("format") != FORMAT:
         raise CheckpointError(f"{path}: checkpoint format {meta.get('format')!r}, this Skillworks reads {FORMAT}")
     if kind is not None and meta.get("kind") != kind:
         raise CheckpointError(f"{path}: holds a {meta.get('kind')!r}, expected a {kind!r}")

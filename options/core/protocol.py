@@ -256,11 +256,11 @@ class Learner(Checkpointable):
         if not isinstance(proto, dict):
             raise checkpoint.CheckpointError("__protocol__ must be an object")
         seed = proto["seed"]
-        if seed is not None and (not checkpoint._is_int(seed) or seed < 0):
+        if seed is not None and (not checkpoint.is_int(seed) or seed < 0):
             raise checkpoint.CheckpointError(f"seed must be a non-negative integer or null, got {seed!r:.60}")
         counters = {k: proto[k] for k in ("num_timesteps", "num_episodes")}
         for k, v in counters.items():
-            if not checkpoint._is_int(v) or v < 0:
+            if not checkpoint.is_int(v) or v < 0:
                 raise checkpoint.CheckpointError(f"{k} must be a non-negative integer, got {v!r:.60}")
         if not isinstance(proto["episode_stats"], list) or \
                 not all(isinstance(s, dict) for s in proto["episode_stats"]):

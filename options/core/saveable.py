@@ -130,7 +130,7 @@ class Checkpointable(ABC):
     def _rebuild(cls, version: Any, config: dict[str, Any], arrays: dict[str, np.ndarray], path: Path | None,
                  **code: Any) -> Any:
         if version != cls.version:
-            if not checkpoint._is_int(version) or version not in cls.reads:
+            if not checkpoint.is_int(version) or version not in cls.reads:
                 where = f"{path}: " if path is not None else ""
                 raise checkpoint.CheckpointError(
                     f"{where}{cls.kind} written by version {version!r}; this is version {cls.version} "
@@ -165,7 +165,7 @@ def embedded(classes: Mapping[str, type[Checkpointable]], config: Any, arrays: d
              **code: Any) -> Any:
     """Inverse of :func:`embed`: the part whose kind picks its class from ``classes`` (kind → class)."""
     if not (isinstance(config, dict) and isinstance(config.get("kind"), str) and isinstance(config.get("config"), dict)
-            and checkpoint._is_int(config.get("version"))):
+            and checkpoint.is_int(config.get("version"))):
         raise checkpoint.CheckpointError(f"the {prefix} config needs a string kind, an integer version "
                                          f"and a config object")
     cls = classes.get(config["kind"])
