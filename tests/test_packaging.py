@@ -51,11 +51,17 @@ def test_requires_python_matches_tomllib_and_the_classifiers():
 
 def test_caps_on_the_majors_known_to_break_and_none_on_torch():
     deps = {d.split(">")[0].split("<")[0].split("=")[0].strip(): d for d in PROJECT["dependencies"]}
-    assert deps["pymunk"] == "pymunk>=7.0,<8"
+    assert deps["pymunk"] == "pymunk>=6.6,<8"                # 6.x: what gym-pusht (the pusht extra) allows
     assert deps["gymnasium"] == "gymnasium>=1.0,<2"
     assert deps["numpy"] == "numpy>=1.26,<3"
     assert deps["torch"] == "torch>=2.2"
     assert deps["tomli-w"] == "tomli-w>=1.0"
+
+
+def test_the_field_task_extras_are_tested():
+    extras = PROJECT["optional-dependencies"]
+    assert extras["pusht"] == ["gym-pusht>=0.1.5"] and extras["minigrid"] == ["minigrid>=3,<4"]
+    assert set(extras["pusht"] + extras["minigrid"]) <= set(extras["test"])    # CI's environment holds both
 
 
 def test_every_package_has_a_typed_marker_declared_as_package_data():
