@@ -22,6 +22,7 @@ from options.gradient import OptionPolicyGradient
 from options.room_options import hallway_options
 from options.intra import IntraOptionQLearning
 from skillworks.tasks.kitchen.rank_posterior import RankPosterior, order_model_env
+from skillworks.tasks.pusht.planner import PushPlanner
 from options.learners import SARSA, LinearQLearning, QLearning
 from options.models import primitive_options
 from options.core.protocol import STATS_KEYS, Budget, registered
@@ -67,6 +68,8 @@ class Case:
     env: Callable[[], Any]
     code: Callable[[], dict] = dict
     mask_size: int = 4
+    twin: Callable[[Any], Any] = copy.deepcopy
+    """An env in the same state as the given one (to continue learning alike after a load)."""
 
 
 CASES: dict[str, Case] = {
@@ -104,6 +107,27 @@ CASES: dict[str, Case] = {
 
 CASES["skillworks.tasks.kitchen.rank_posterior.RankPosterior"] = Case(lambda env: RankPosterior(3, env.option_names, seed=1),
                                                     lambda: order_model_env(make_task(3, 1, 0)), mask_size=12)
+
+
+def pusht_env():
+    """The push options on PushT, episodes cut at 30 env steps (skipped without the pusht extra)."""
+    pytest.importorskip("gym_pusht", reason="PushT needs the pusht extra (gym-pusht)")
+    from skillworks.tasks.pusht.options import push_env
+    from skillworks.tasks.pusht.world import make_world
+    return push_env(world=make_world(max_episode_steps=30))[0]
+
+
+def pusht_twin(env):
+    """A new PushT options env whose generators are in ``env``'s states (pymunk 6's spaces do not deep-copy)."""
+    twin = pusht_env()
+    twin.reset(seed=0)
+    twin.np_random.bit_generator.state = env.np_random.bit_generator.state
+    twin.env.unwrapped.np_random.bit_generator.state = env.env.unwrapped.np_random.bit_generator.state
+    return twin
+
+
+CASES["skillworks.tasks.pusht.planner.PushPlanner"] = Case(lambda env: PushPlanner(env, explore=3, seed=1), pusht_env,
+                                                           lambda: {"env": pusht_env()}, mask_size=54, twin=pusht_twin)
 
 
 def test_every_learner_is_registered_and_has_a_conformance_case():
@@ -228,7 +252,7 @@ def test_save_load_gives_identical_predictions_and_identical_continued_learning(
     name, c = case
     env = c.env()
     learner = c.make(env).learn(env, total_episodes=2)
-    twin_env = copy.deepcopy(env)
+    twin_env = c.twin(env)
     loaded = type(learner).load(learner.save(tmp_path / "learner"), **c.code())
     assert type(loaded) is type(learner)
     assert loaded.episode_stats == learner.episode_stats and loaded.num_timesteps == learner.num_timesteps

@@ -12,5 +12,8 @@ other room.
     the continuous four rooms with trained skills as options, and skills learned by SEDS;
 ``kitchen``
     the pymunk kitchen: per-dish skills (approach, grasp, carry, place, push), options
-    over them, the order tasks whose rules the high level must learn.
+    over them, the order tasks whose rules the high level must learn;
+``pusht``
+    gym-pusht's PushT (Diffusion Policy, LeRobot): pushes as options, their model learned from
+    interaction and planned on (the ``pusht`` extra).
 """
