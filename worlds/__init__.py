@@ -17,6 +17,7 @@ _WORLDS = {
     "worlds/KitchenOrder-v0": ("worlds.kitchen_tasks:KitchenOrderEnv", None),
     "worlds/Particle-v0": ("worlds.particle:ParticleEnv", None),
     "worlds/Pendulum-v0": ("worlds.pendulum:PendulumEnv", None),
+    "worlds/CartPoleSwingUp-v0": ("worlds.cartpole_swingup:CartPoleSwingUpEnv", None),
 }
 for _id, (_entry, _steps) in _WORLDS.items():
     if _id not in registry:
