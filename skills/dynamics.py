@@ -20,6 +20,9 @@ over the leading axis.
   maximise the log marginal likelihood ``−½ yᵀK_y⁻¹y − ½ log|K_y| − (N/2) log 2π``,
   ``K_y = K + σ_n² I`` (Rasmussen & Williams 2006, "Gaussian Processes for Machine Learning",
   eqs. 2.25–2.26 and 2.30).  The variance is that of the latent function, ``k(x*, x*) − k*ᵀK_y⁻¹k*``.
+  ``fit_regression(inputs, targets)`` is the same regression from any inputs (features of the
+  state, such as ``sin θ`` and ``cos θ``) to any targets, read by ``posterior`` (numpy) or
+  ``posterior_torch`` (differentiable, for gradients of rollouts through the model).
 * :class:`TransitionBuffer` — a growing numpy store of transitions; ``arrays()`` feeds ``fit``.
 """
 
@@ -228,6 +231,8 @@ class GPModel(_Model):
         self.iterations = check_count(iterations, "iterations", optional=False)
         self.jitter = check_positive(jitter, "jitter", allow_zero=True)
         self._hyper: list[tuple[torch.Tensor, torch.Tensor, torch.Tensor]] = []
+        self.input_dim: int | None = None
+        self._batched: tuple[torch.Tensor, ...] | None = None
 
     @staticmethod
     def _kernel(x1: torch.Tensor, x2: torch.Tensor, log_ell: torch.Tensor, log_sf2: torch.Tensor) -> torch.Tensor:
@@ -255,15 +260,31 @@ class GPModel(_Model):
         """Fit the hyper-parameters ``(ℓ, σ_f², σ_n²)`` of each output dimension by marginal likelihood."""
         s, a, s2 = check_transitions(states, actions, next_states)
         self._enough(s.shape[0], 2)
+        self.fit_regression(np.concatenate([s, a], axis=1), s2 - s)
         self._set_dims(s, a)
-        X = np.concatenate([s, a], axis=1)
-        dY = s2 - s
+        return self
+
+    def fit_regression(self, inputs: Any, targets: Any) -> GPModel:
+        """One GP per column of ``targets (N, k)`` on ``inputs (N, d)``: a regression with any inputs.
+
+        :meth:`fit` is this with inputs ``(s, a)`` and targets ``s' − s``; a caller whose model
+        inputs are features of the state (``sin θ`` and ``cos θ`` for an angle) and whose targets are
+        the changes of the state calls it directly and reads :meth:`posterior`.
+        """
+        X = check_rows(inputs, "inputs")
+        dY = check_rows(targets, "targets")
+        if X.shape[0] != dY.shape[0]:
+            raise ValueError(f"inputs and targets must have the same number of rows, got {X.shape[0]} and "
+                             f"{dY.shape[0]}")
+        self._enough(X.shape[0], 2)
+        self.state_dim = self.action_dim = None
+        self.input_dim = X.shape[1]
         self._y_mean, self._y_std = dY.mean(axis=0), dY.std(axis=0)
         self._y_std[self._y_std == 0] = 1.0
         x = torch.as_tensor(X, dtype=torch.float64)
         spread = np.maximum(X.std(axis=0), 1e-3)
-        self._X, self._hyper, self._chol, self._alpha = x, [], [], []
-        for k in range(s.shape[1]):
+        self._X, self._hyper, self._chol, self._alpha, self._batched = x, [], [], [], None
+        for k in range(dY.shape[1]):
             y = torch.as_tensor((dY[:, k] - self._y_mean[k]) / self._y_std[k], dtype=torch.float64)
             log_ell = torch.tensor(np.log(spread), dtype=torch.float64, requires_grad=True)
             log_sf2 = torch.zeros((), dtype=torch.float64, requires_grad=True)
@@ -293,15 +314,47 @@ class GPModel(_Model):
         return [{"lengthscales": torch.exp(h[0]).numpy(), "signal_var": float(torch.exp(h[1])),
                  "noise_var": float(self._noise_var(h[2]))} for h in self._hyper]
 
+    def posterior_torch(self, inputs: torch.Tensor, noise: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """The posterior of the targets at ``inputs (M, d)``, differentiable in ``inputs`` (float64 tensors).
+
+        Per target ``k``: mean ``μ_k + σ_k k*ᵀK_y⁻¹y_k`` and variance ``σ_k²(σ_f² − k*ᵀK_y⁻¹k*)``
+        (``μ_k``, ``σ_k`` the targets' mean and standard deviation), plus ``σ_k² σ_n²`` when ``noise``
+        (the predictive variance of an observed target).  Returns ``(mean (M, k), var (M, k))``; all
+        targets at once, as batched matrix products with ``L⁻¹`` (``K_y = LLᵀ``) formed once after the fit.
+        """
+        if not self._hyper:
+            raise RuntimeError("GPModel.posterior before fit")
+        if inputs.ndim != 2 or inputs.shape[1] != self.input_dim:
+            raise ValueError(f"inputs must have shape (M, {self.input_dim}), got {tuple(inputs.shape)}")
+        if self._batched is None:
+            with torch.no_grad():
+                eye = torch.eye(len(self._X), dtype=torch.float64)
+                self._batched = (torch.stack([torch.exp(h[0]) for h in self._hyper]),       # ℓ (k, d)
+                                 torch.stack([h[1] for h in self._hyper]),                  # log σ_f² (k,)
+                                 torch.stack(self._alpha),                                  # (k, N)
+                                 torch.stack([torch.linalg.solve_triangular(L, eye, upper=False) for L in self._chol]),  # L⁻¹
+                                 torch.stack([self._noise_var(h[2]) for h in self._hyper]))
+        ell, log_sf2, alpha, L_inv, noise_var = self._batched
+        d = (inputs[None, :, None, :] - self._X[None, None]) / ell[:, None, None, :]   # (k, M, N, d)
+        ks = torch.exp(log_sf2[:, None, None] - 0.5 * (d * d).sum(-1))                # (k, M, N)
+        mean = (ks * alpha[:, None, :]).sum(-1).T                                        # (M, k)
+        v = ks @ L_inv.transpose(1, 2)                                                    # (k, M, N)
+        var = torch.clamp(torch.exp(log_sf2)[:, None] - (v * v).sum(-1), min=0.0).T
+        if noise:
+            var = var + noise_var
+        y_mean = torch.as_tensor(self._y_mean, dtype=inputs.dtype)
+        y_std = torch.as_tensor(self._y_std, dtype=inputs.dtype)
+        return y_mean + mean * y_std, var * y_std ** 2
+
+    def posterior(self, inputs: Any, noise: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`posterior_torch` on a numpy array ``inputs (M, d)``: ``(mean (M, k), var (M, k))``."""
+        x = torch.as_tensor(check_rows(inputs, "inputs", getattr(self, "input_dim", None)), dtype=torch.float64)
+        with torch.no_grad():
+            mean, var = self.posterior_torch(x, noise)
+        return mean.numpy(), var.numpy()
+
     def predict(self, states: Any, actions: Any) -> tuple[np.ndarray, np.ndarray]:
         """Per dimension: mean ``s + μ_y + σ_y k*ᵀK_y⁻¹y``, variance ``σ_y²(σ_f² − k*ᵀK_y⁻¹k*)``."""
         s, a = self._query(states, actions)
-        xq = torch.as_tensor(np.concatenate([s, a], axis=1), dtype=torch.float64)
-        mean, var = np.empty_like(s), np.empty_like(s)
-        with torch.no_grad():
-            for k, (hyper, L, alpha) in enumerate(zip(self._hyper, self._chol, self._alpha)):
-                ks = self._kernel(xq, self._X, hyper[0], hyper[1])           # (M, N)
-                v = torch.linalg.solve_triangular(L, ks.T, upper=False)      # (N, M)
-                mean[:, k] = (ks @ alpha).numpy()
-                var[:, k] = torch.clamp(torch.exp(hyper[1]) - (v * v).sum(0), min=0.0).numpy()
-        return s + self._y_mean + mean * self._y_std, var * self._y_std ** 2
+        mean, var = self.posterior(np.concatenate([s, a], axis=1))
+        return s + mean, var
