@@ -118,3 +118,60 @@ def test_bad_actions_raise(action):
     env.reset(seed=0)
     with pytest.raises(ValueError, match="action"):
         env.step(action)
+
+
+def true_transitions(n: int, seed: int):
+    """Transitions of the true world from states spread over a swing-up (θ uniform, speeds ±2, ±6)."""
+    from worlds.cartpole_swingup import rk4_step
+    rng = np.random.default_rng(seed)
+    S = np.stack([rng.uniform(-1, 1, n), rng.uniform(-2, 2, n), rng.uniform(-np.pi, np.pi, n),
+                  rng.uniform(-6, 6, n)], axis=1)
+    A = rng.uniform(-1, 1, (n, 1))
+    return S, A, rk4_step(S, 10.0 * A[:, 0])
+
+
+def test_gp_predicts_held_out_transitions_far_better_than_the_linear_model():
+    from skills.dynamics import LinearGaussianModel
+    from skillworks.tasks.cartpole.model import features, fit_dynamics
+    S, A, S2 = true_transitions(250, 0)
+    St, At, S2t = true_transitions(200, 1)
+    gp = fit_dynamics(S, A, S2)
+    gp_err = np.sqrt(np.mean((St + gp.posterior(np.concatenate([features(St), At], 1))[0] - S2t) ** 2, axis=0))
+    lin = LinearGaussianModel().fit(S, A, S2)
+    lin_err = np.sqrt(np.mean((lin.predict(St, At)[0] - S2t) ** 2, axis=0))
+    # the GP's root-mean-square error is below a tenth of the linear model's on every coordinate
+    assert np.all(gp_err < 0.1 * lin_err), (gp_err, lin_err)
+
+
+def test_planning_decreases_the_predicted_cost_on_a_fixed_model():
+    import torch
+    from skillworks.tasks.cartpole.model import common_noise, expected_cost, fit_dynamics
+    from skillworks.tasks.cartpole.trials import FeedbackPlan, model_dynamics, plan, swingup_cost
+    S, A, S2 = true_transitions(250, 0)
+    gp = fit_dynamics(S, A, S2)
+    U0 = np.zeros((40, 1))
+    X0 = np.zeros((41, 4))
+    for t in range(40):
+        X0[t + 1] = model_dynamics(gp)(X0[t:t + 1], U0[t:t + 1])[0]
+    planned = plan(gp, U0 + 0.01, iterations=30)
+    cost = swingup_cost()
+    assert cost.total(planned.X, planned.U) < 0.8 * cost.total(X0, U0)
+    starts, noise = common_noise(10, 40, 0.1, 0)
+    with torch.no_grad():
+        idle = float(expected_cost(gp, FeedbackPlan(X0, U0, np.zeros((40, 1, 4))), starts, noise))
+        tuned = float(expected_cost(gp, planned, starts, noise))
+    assert tuned < idle - 2.0                                 # of at most 40 (the cost of 40 steps)
+
+
+def test_held_out_rule_and_bad_settings():
+    from skillworks.tasks.cartpole.trials import SwingUpConfig, solved, swingup_trials
+    d = np.full((2, 41), 0.1)
+    d[1, 30] = 0.2                                            # 3.0 s is part of the last second
+    d[0, 29] = 5.0                                            # 2.9 s is not
+    assert solved(d).tolist() == [True, False]
+    with pytest.raises(ValueError, match="max_trials"):
+        SwingUpConfig(max_trials=0)
+    with pytest.raises(ValueError, match="success"):
+        SwingUpConfig(success=1.5)
+    with pytest.raises(ValueError, match="seed"):
+        swingup_trials(-1)
