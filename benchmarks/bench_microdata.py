@@ -39,19 +39,25 @@ Then, from their own files (each also runs alone):
   return > 90, beside the lecture ES;
 * ``model_based_hallway_skill_episodes`` (``_microdata_hallway.py``): a continuous four-room hallway
   skill from a linear model and MPC along the planner path, episodes of interaction until 0.9
-  held-out success, beside the DMP and CEM skills counted the same way.
+  held-out success, beside the DMP and CEM skills counted the same way;
+* ``cartpole_swingup_trials``, ``cartpole_swingup_data_seconds``, ``cartpole_swingup_replicates_solved``
+  and ``cartpole_swingup_wall_seconds`` (``_microdata_cartpole.py``): PILCO's cart-pole swing-up by a
+  GP and iLQR, trials until 90 % of 100 held-out starts are solved, beside the recorded figures of
+  GP-MPC, PILCO and Black-DROPS; 3 replicates by default, 10 with ``--full``.
 
-``python -m benchmarks.bench_microdata``
+``python -m benchmarks.bench_microdata [--full]``
 """
 
 from __future__ import annotations
 
+import sys
 import time
 
 import numpy as np
 
 
 from benchmarks import _microdata_bo
+from benchmarks import _microdata_cartpole
 from benchmarks import _microdata_hallway
 from benchmarks import _microdata_mountaincar
 from benchmarks import _microdata_pendulum
@@ -159,6 +165,7 @@ def main() -> None:
     _microdata_pendulum.figures()
     _microdata_mountaincar.figures()
     _microdata_hallway.figures()
+    _microdata_cartpole.figures(full="--full" in sys.argv[1:])
 
 
 if __name__ == "__main__":

@@ -12,5 +12,7 @@ other room.
     the continuous four rooms with trained skills as options, and skills learned by SEDS;
 ``kitchen``
     the pymunk kitchen: per-dish skills (approach, grasp, carry, place, push), options
-    over them, the order tasks whose rules the high level must learn.
+    over them, the order tasks whose rules the high level must learn;
+``cartpole``
+    PILCO's cart-pole swing-up learned from a handful of trials: a GP model and iLQR on it.
 """
