@@ -36,7 +36,7 @@ from skillworks.tasks.cartpole.trials import SwingUpConfig, swingup_trials
 
 DEFAULT_SEEDS = (1, 2, 3)
 FULL_SEEDS = tuple(range(1, 11))
-RECORDED_PEERS = "recorded from the papers, not run here: GP-MPC 3 trials, PILCO ≈ 5 (+1 random), Black-DROPS ≈ 5"
+RECORDED_RESULTS = "recorded from the papers, not run here: GP-MPC 3 trials, PILCO ≈ 5 (+1 random), Black-DROPS ≈ 5"
 
 
 def figures(full: bool = False) -> None:
@@ -53,7 +53,7 @@ def figures(full: bool = False) -> None:
     emit("cartpole_swingup_trials", ci.point, "trials", "GP-MPC (Kamthe & Deisenroth 2018), recorded", 3.0,
          ci.point / 3.0, median_low=ci.low, median_high=ci.high, per_seed=trials, replicates=len(seeds),
          unsolved_counted_as=config.max_trials + 1, goal=3, pilco_recorded=5, black_drops_recorded=5,
-         recorded_peers=RECORDED_PEERS, full=full)
+         recorded_peers=RECORDED_RESULTS, full=full)
     solved = [r["data_seconds"] for r in runs if r["trials"] is not None]
     emit("cartpole_swingup_data_seconds", float(np.median(solved)) if solved else None, "s of real interaction",
          "GP-MPC, recorded", 9.0, float(np.median(solved)) / 9.0 if solved else None,
