@@ -15,5 +15,7 @@ other room.
     over them, the order tasks whose rules the high level must learn;
 ``pusht``
     gym-pusht's PushT (Diffusion Policy, LeRobot): pushes as options, their model learned from
-    interaction and planned on (the ``pusht`` extra).
+    interaction and planned on (the ``pusht`` extra);
+``cartpole``
+    PILCO's cart-pole swing-up learned from a handful of trials: a GP model and iLQR on it.
 """
