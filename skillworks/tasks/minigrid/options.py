@@ -17,6 +17,7 @@ option                   initiation ``I_o``                            terminati
 ``pass door``            faces an open door                             ``agent_pos`` is the cell beyond the door
 ``go to opening k``      opening ``k`` is next to ``A(s)``, agent not   ``agent_pos`` is opening ``k``
                          on it (``k < 4``, openings in row-major order)
+``turn``                 no other option may start                      after its one step (``left``)
 =======================  ===========================================  ==========================================
 
 ``A(s)`` is the set of the agent's rooms (:func:`~skillworks.tasks.minigrid.state.agent_rooms`).  A
@@ -54,7 +55,7 @@ N_OPENINGS = 4
 """Opening slots among the options (the four rooms have four openings)."""
 OPTION_NAMES = ("go to goal", "go to key", "pick up key", "go to closed door", "open door", "go to open door",
                 "pass door",
-                *(f"go to opening {k}" for k in range(N_OPENINGS)))
+                *(f"go to opening {k}" for k in range(N_OPENINGS)), "turn")
 
 Resolver = Callable[[Any], "state.Cell | None"]
 
@@ -198,6 +199,10 @@ def minigrid_options(env: Any, spec: TaskSpec, skill: NavigationSkill, time_limi
         GoTo(next(names), env, skill, "reach", _beyond_open_door, time_limit),
     ]
     opts += [GoTo(next(names), env, skill, "reach", opening(k), time_limit) for k in range(N_OPENINGS)]
+    others = list(opts)
+    opts.append(Option(next(names), policy=lambda obs: int(Actions.left),
+                       initiation=lambda obs: not any(o.initiation(obs) for o in others),
+                       termination=lambda obs: 1.0, time_limit=1))
     return opts
 
 

@@ -10,7 +10,8 @@ left, to the right cannot be entered (a wall, a closed door, a key, …; never t
 Nothing in ``x`` names a layout, so what is learned in one layout holds in every regenerated one.
 Two modes share the observation and keep a table each: **reach** (stand on ``g``: the goal, an
 opening, the cell beyond a door) and **face** (stand next to ``g`` facing it: a key, a door).
-Actions are MiniGrid's ``left``, ``right``, ``forward``.
+Actions are MiniGrid's ``left``, ``right``, ``forward``; ``forward`` is masked where ``b_front`` says it
+would not move the agent (a no-op the table would otherwise have to unlearn through its own bootstrap).
 
 Learning is :class:`options.learners.QLearning` on the index of ``x`` (its ``update`` on
 ``Transition.step``) with discount ``gamma`` and reward
@@ -59,6 +60,8 @@ class NavigationConfig:
         frames: env frames of training.
         steps_per_target: most steps spent on one target while training.
         shaping: ``κ`` of the shaping potential (0 for none).
+        act_epsilon: the options' execution policy is ε-greedy with this ε (it breaks the rare turning
+            loops of a greedy table whose values alias two situations).
     """
 
     clip: int = 4
@@ -68,6 +71,7 @@ class NavigationConfig:
     frames: int = 20_000
     steps_per_target: int = 40
     shaping: float = 0.0
+    act_epsilon: float = 0.05
 
     def __post_init__(self):
         if self.clip < 1:
@@ -88,6 +92,7 @@ class NavigationSkill:
         self.learners = {m: QLearning(self.n_states, len(ACTIONS), alpha=config.alpha, epsilon=config.epsilon,
                                       seed=seed + i) for i, m in enumerate(MODES)}
         self.frames = 0
+        self.rng = np.random.default_rng([seed, 3])
 
     def observe(self, env, target: state.Cell) -> int:
         """The index of ``x(s, g)``: ``((f + C)(2C+1) + (r + C)) · 8 + 4 b_front + 2 b_left + b_right``."""
@@ -110,12 +115,19 @@ class NavigationSkill:
             return tuple(int(v) for v in env.unwrapped.agent_pos) == tuple(target)
         return state.front(env) == tuple(target)
 
-    def act(self, env, target: state.Cell, mode: str, explore: bool = False) -> int:
-        """A MiniGrid action toward ``target``: greedy (random ties), or ε-greedy with ``explore``."""
+    def act(self, env, target: state.Cell, mode: str, epsilon: float | None = None) -> int:
+        """A MiniGrid action toward ``target``: with probability ``epsilon`` (default ``act_epsilon``) a
+        uniformly drawn allowed action, else the greedy one (random ties), both from the skill's generator."""
         learner = self._learner(mode)
         s = self.observe(env, target)
-        a = learner.act(s) if explore else learner.greedy(s)
-        return ACTIONS[a]
+        mask = _mask(s)
+        eps = self.config.act_epsilon if epsilon is None else epsilon
+        if eps > 0 and self.rng.random() < eps:
+            allowed = np.flatnonzero(mask)
+            return ACTIONS[int(allowed[self.rng.integers(len(allowed))])]
+        q = np.where(mask, learner.q_values(s), -np.inf)
+        best = np.flatnonzero(q == q.max())
+        return ACTIONS[int(best[self.rng.integers(len(best))])]
 
     def _learner(self, mode: str) -> QLearning:
         if mode not in self.learners:
@@ -127,7 +139,7 @@ class NavigationSkill:
         learner = self._learner(mode)
         s = self.observe(env, target)
         phi = self._potential(env, target)
-        a = learner.act(s)
+        a = learner.act(s, _mask(s))
         _, _, terminated, truncated, _ = env.step(ACTIONS[a])
         self.frames += 1
         done = self.reached(env, target, mode)
@@ -137,7 +149,8 @@ class NavigationSkill:
             s2 = s
         r = float(done) + self.config.gamma * self._potential(env, target) - phi
         # only the subgoal ends the skill's own task; the env's end cuts it (bootstrapping, as at a time limit)
-        learner.update(Transition.step(s, a, r, s2, self.config.gamma, done, not done and (terminated or truncated)))
+        learner.update(Transition.step(s, a, r, s2, self.config.gamma, done, not done and (terminated or truncated)),
+                       _mask(s2))
         return done, terminated or truncated
 
     def _potential(self, env, target: state.Cell) -> float:
@@ -145,6 +158,11 @@ class NavigationSkill:
         u = env.unwrapped
         return -self.config.shaping * (abs(int(target[0]) - int(u.agent_pos[0]))
                                        + abs(int(target[1]) - int(u.agent_pos[1])))
+
+
+def _mask(s: int) -> np.ndarray:
+    """The actions that may move or turn the agent in skill state ``s``: ``forward`` only if ``b_front = 0``."""
+    return np.array([True, True, not (s % 8) & 4])
 
 
 def _targets(env, openings: bool) -> list[tuple[state.Cell, str]]:
