@@ -10,6 +10,9 @@ other room.
 ``hallway``
     the four-room hallway options of Sutton, Precup & Singh (1999): the grid replication,
     the continuous four rooms with trained skills as options, and skills learned by SEDS;
+``minigrid``
+    Farama MiniGrid (four rooms, door-key, multi-room, key corridor): options read from the env's
+    full state, a learned relative-goal navigation skill, SMDP Q-learning over the options;
 ``kitchen``
     the pymunk kitchen: per-dish skills (approach, grasp, carry, place, push), options
     over them, the order tasks whose rules the high level must learn.
