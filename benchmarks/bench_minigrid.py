@@ -16,7 +16,9 @@ Figures, per task key ``<task>``:
 * ``minigrid_<task>_frames`` — env frames, skill learning included, when the validation check first
   reached 0.90 (a seed that never did counts at its budget + 1, censored).
 
-``--quick`` runs 2 seeds, smaller budgets and 50 held-out episodes.
+The peer runs on the first ``--peer-seeds`` (2) seeds and ``--peer-episodes`` (100) held-out episodes:
+its failing episodes run to the env's step limit (640 on DoorKey-8x8), which would otherwise take most of
+the run.  ``--quick`` runs 1 seed, smaller budgets, 20 held-out episodes (10 for the peer).
 """
 
 from __future__ import annotations
@@ -85,12 +87,16 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--tasks", nargs="+", default=["doorkey_8x8", "fourrooms"], choices=sorted(TASKS))
     p.add_argument("--seeds", type=int, default=5)
     p.add_argument("--episodes", type=int, default=500)
-    p.add_argument("--quick", action="store_true", help="2 seeds, smaller budgets, 50 held-out episodes")
+    p.add_argument("--peer-seeds", type=int, default=2, help="seeds of the flat PPO peer (the first ones)")
+    p.add_argument("--peer-episodes", type=int, default=100, help="held-out episodes of the peer")
+    p.add_argument("--quick", action="store_true", help="1 seed, smaller budgets, 20 held-out episodes")
     p.add_argument("--full", action="store_true", help="the peer gets 10x the frames")
     a = p.parse_args(argv)
-    seeds, episodes, scale = (2, 50, 0.5) if a.quick else (a.seeds, a.episodes, 1.0)
-    if seeds < 1 or episodes < 1:
-        raise SystemExit(f"--seeds and --episodes must be ≥ 1, got {seeds}, {episodes}")
+    seeds, episodes, scale = (1, 20, 0.5) if a.quick else (a.seeds, a.episodes, 1.0)
+    peer_seeds, peer_episodes = (1, 10) if a.quick else (min(a.peer_seeds, seeds), a.peer_episodes)
+    if min(seeds, episodes, peer_seeds, peer_episodes) < 1:
+        raise SystemExit(f"--seeds, --episodes, --peer-seeds and --peer-episodes must be ≥ 1, got {seeds}, "
+                         f"{episodes}, {peer_seeds}, {peer_episodes}")
     bar = tqdm(total=len(a.tasks) * seeds, desc="minigrid seeds")
     for key in a.tasks:
         b = BUDGETS[key]
@@ -103,13 +109,15 @@ def main(argv: list[str] | None = None) -> None:
             res = train_agent(cfg, seed=s)
             ours.append(res.agent.success_rate(episodes))
             frames.append(res.frames_to_goal)
-            peer.append(ppo_success(key, peer_frames, s, episodes))
+            if s < peer_seeds:
+                peer.append(ppo_success(key, peer_frames, s, peer_episodes))
             bar.update()
         succ = float(np.mean(ours))
         summary = seed_summary(ours, peer)
         emit(f"minigrid_{key}_success", round(succ, 4), "success rate (held-out)", PEER, round(float(np.mean(peer)), 4),
              round(succ / max(float(np.mean(peer)), 1e-9), 3), goal=GOAL, met=bool(summary["iqm"] >= GOAL),
-             per_seed=ours, peer_per_seed=peer, episodes=episodes, budget_frames=budget, peer_frames=peer_frames,
+             per_seed=ours, peer_per_seed=peer, episodes=episodes, peer_episodes=peer_episodes,
+             budget_frames=budget, peer_frames=peer_frames,
              **summary)
         done = [f for f in frames if f is not None]
         value = float(np.median([f if f is not None else budget + 1 for f in frames]))

@@ -160,4 +160,4 @@ def test_quick_benchmark_prints_figure_lines(monkeypatch, capsys):
     assert [x["figure"] for x in lines] == ["minigrid_doorkey_8x8_success", "minigrid_doorkey_8x8_frames"]
     for x in lines:
         assert {"figure", "value", "unit", "peer", "peer_value", "ratio", "iqm", "iqm_low", "iqm_high"} <= set(x)
-    assert 0.0 <= lines[0]["value"] <= 1.0 and lines[0]["episodes"] == 50
+    assert 0.0 <= lines[0]["value"] <= 1.0 and lines[0]["episodes"] == 20 and lines[0]["peer_episodes"] == 10
