@@ -159,13 +159,18 @@ def test_examples_are_scripts_of_the_public_api():
                     f"{path.name} imports private {node.module} {private}"
 
 
+def _benchmark_files() -> list[Path]:
+    """The benchmarks' own modules (not a virtualenv a benchmark made for its peer, ``benchmarks/.venv-*``)."""
+    return sorted(p for p in (ROOT / "benchmarks").rglob("*.py")
+                  if not any(part.startswith(".") for part in p.relative_to(ROOT / "benchmarks").parts))
+
+
 def test_benchmarks_import_skillworks_not_examples():
-    for path in sorted((ROOT / "benchmarks").rglob("*.py")):
+    for path in _benchmark_files():
         assert not {m for m in imports_of(path) if m.startswith("examples")}, path.name
 
 
-@pytest.mark.parametrize("path", sorted((ROOT / "benchmarks").rglob("*.py")),
-                         ids=lambda p: p.relative_to(ROOT / "benchmarks").as_posix())
+@pytest.mark.parametrize("path", _benchmark_files(), ids=lambda p: p.relative_to(ROOT / "benchmarks").as_posix())
 def test_benchmarks_are_a_package_that_edits_no_path_and_imports_nothing_private_of_the_library(path):
     """``python -m benchmarks.bench_x``: siblings come as ``benchmarks.<module>``, never through ``sys.path``;
     of the library packages only public modules and names are imported."""

@@ -34,15 +34,15 @@ def main(path: str) -> None:
             (t["peer"], t["peer_value"], None, None),
             ("Diffusion Policy (recorded,\n200 demonstrations)", t["recorded_peer_value"], None, None)]
     fig, ax = plt.subplots(figsize=(7.5, 3.2))
-    for i, (label, value, low, high) in enumerate(rows):
+    for i, (_label, value, low, high) in enumerate(rows):
         ax.barh(i, value, color="tab:blue" if i < 2 else "tab:gray", alpha=0.8)
         if low is not None:
             ax.errorbar(value, i, xerr=[[value - low], [high - value]], color="black", capsize=4)
-        ax.text(min(value + 0.02, 0.9), i, f"{value:.2f}", va="center")
+        ax.text((high if high is not None else value) + 0.02, i, f"{value:.2f}", va="center")
     ax.axvline(0.95, color="tab:green", linestyle="--", linewidth=1)
     ax.set_yticks(range(len(rows)), [r[0] for r in rows])
     ax.invert_yaxis()
-    ax.set_xlim(0, 1.05)
+    ax.set_xlim(0, 1.12)
     ax.set_xlabel("success over held-out episodes (coverage > 0.95 within 300 steps)")
     ax.set_title("PushT (gym-pusht), state observation")
     fig.tight_layout()
