@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
+from options.core.checks import check_count
 from options.env import OptionsEnv
 from options.learners import QLearning
 from options.smdp import run_decisions
@@ -69,8 +70,7 @@ class AgentConfig:
     def __post_init__(self):
         task(self.task)
         for name in ("high_frames", "check_every", "check_episodes"):
-            if getattr(self, name) < 1:
-                raise ValueError(f"{name} must be ≥ 1, got {getattr(self, name)}")
+            check_count(getattr(self, name), name, optional=False)
         if not 0.0 <= self.goal <= 1.0:
             raise ValueError(f"goal must lie in [0, 1], got {self.goal}")
 

@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from options.core.checks import check_count, check_natural
 from options.smdp import run_decisions
 
 from .options import push_env
@@ -61,13 +62,9 @@ class PushTConfig:
         if self.shape not in SHAPES:
             raise ValueError(f"shape must be one of {SHAPES}, got {self.shape!r}")
         for name in ("learn_steps", "eval_episodes"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"PushTConfig.{name} must be a positive int, got {value!r}")
+            check_count(getattr(self, name), f"PushTConfig.{name}", optional=False)
         for name in ("explore", "seed"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"PushTConfig.{name} must be an int >= 0, got {value!r}")
+            check_natural(getattr(self, name), f"PushTConfig.{name}")
         if self.seed >= EVAL_SEED:
             raise ValueError(f"PushTConfig.seed must be below {EVAL_SEED} (the held-out reset seeds), got {self.seed}")
 

@@ -30,7 +30,9 @@ from typing import Any
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
-from .world import BlockShape, to_world
+from options.core.checks import check_count, check_positive
+
+from .world import BlockShape, to_block, to_world
 
 __all__ = ["Push", "MotionConfig", "PushSkill", "push_set", "outline"]
 
@@ -66,13 +68,9 @@ class MotionConfig:
 
     def __post_init__(self) -> None:
         for name in ("gap", "reach", "settle", "step"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value <= 0:
-                raise ValueError(f"MotionConfig.{name} must be a positive finite number, got {value!r}")
+            check_positive(getattr(self, name), f"MotionConfig.{name}")
         for name in ("hold", "walk_limit"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
-                raise ValueError(f"MotionConfig.{name} must be a positive int, got {value!r}")
+            check_count(getattr(self, name), f"MotionConfig.{name}", optional=False)
 
 
 def outline(shape: BlockShape):
@@ -86,8 +84,7 @@ def outline(shape: BlockShape):
 def push_set(shape: BlockShape, n_contacts: int = 16, angles: tuple[float, ...] = (-0.5, 0.0, 0.5),
              depths: tuple[float, ...] = (4.0, 12.0, 36.0), gap: float = MotionConfig.gap) -> list[Push]:
     """``n_contacts`` points evenly along the outline × inward normal turned by each angle (rad) × each depth."""
-    if isinstance(n_contacts, bool) or not isinstance(n_contacts, int) or n_contacts < 1:
-        raise ValueError(f"n_contacts must be a positive int, got {n_contacts!r}")
+    check_count(n_contacts, "n_contacts", optional=False)
     if not depths or min(depths) <= 0:
         raise ValueError(f"depths must be positive, got {depths!r}")
     body = outline(shape)
@@ -192,12 +189,6 @@ class PushSkill:
                 return np.clip(self.start + min(self.k * cfg.step, full) * self.u, LOW, HIGH).astype(np.float32)
         clear = self.shape.agent_radius + 0.75 * cfg.gap
         from shapely.geometry import Point
-        if self._body.distance(Point(*self._to_block(agent, pose))) >= clear:
+        if self._body.distance(Point(*to_block(agent, pose))) >= clear:
             self.done = True
         return np.clip(approach, LOW, HIGH).astype(np.float32)
-
-    @staticmethod
-    def _to_block(point: np.ndarray, pose: np.ndarray) -> np.ndarray:
-        c, s = np.cos(pose[2]), np.sin(pose[2])
-        d = point - pose[:2]
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1]])

@@ -32,10 +32,11 @@ from typing import Any
 
 import numpy as np
 
+from options.core.checks import check_count, check_natural
 from options.core.transition import Transition
 from options.smdp import OptionLearner
 
-from .world import BlockShape, block_shape, to_world
+from .world import BlockShape, block_shape, to_block, to_world
 
 __all__ = ["PushModel", "PushPlanner", "pose_cost"]
 
@@ -56,17 +57,14 @@ class PushModel:
     """The running mean ``δ_i`` of each push's displacement in the block's frame, and its count ``n_i``."""
 
     def __init__(self, n_pushes: int):
-        if isinstance(n_pushes, bool) or not isinstance(n_pushes, int) or n_pushes < 1:
-            raise ValueError(f"n_pushes must be a positive int, got {n_pushes!r}")
+        check_count(n_pushes, "n_pushes", optional=False)
         self.mean = np.zeros((n_pushes, 3))
         self.count = np.zeros(n_pushes, dtype=np.int64)
 
     @staticmethod
     def displacement(before: np.ndarray, after: np.ndarray) -> np.ndarray:
         """``(R(θ₀)ᵀ (p₁ − p₀), wrap(θ₁ − θ₀))`` of block poses ``before`` and ``after``."""
-        c, s = np.cos(before[2]), np.sin(before[2])
-        d = after[:2] - before[:2]
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], _wrap(after[2] - before[2])])
+        return np.append(to_block(after[:2], before), _wrap(after[2] - before[2]))
 
     def update(self, push: int, before: np.ndarray, after: np.ndarray) -> None:
         self.count[push] += 1
@@ -92,9 +90,7 @@ class PushPlanner(OptionLearner):
         self._init_protocol(seed)
         self.env = env
         self.shape = block_shape(env.env) if shape is None else shape
-        if isinstance(explore, bool) or not isinstance(explore, int) or explore < 0:
-            raise ValueError(f"explore must be an int >= 0, got {explore!r}")
-        self.explore = explore
+        self.explore = check_natural(explore, "explore")
         self.model = PushModel(len(env.options))
         self.executed = 0
 

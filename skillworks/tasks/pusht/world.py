@@ -26,7 +26,9 @@ from functools import lru_cache
 import gymnasium as gym
 import numpy as np
 
-__all__ = ["SHAPES", "BlockShape", "l_block_env", "make_world", "block_shape", "coverage", "to_world", "SUCCESS"]
+from options.core.checks import check_count
+
+__all__ = ["SHAPES", "BlockShape", "l_block_env", "make_world", "block_shape", "coverage", "to_world", "to_block", "SUCCESS"]
 
 SUCCESS = 0.95
 """The env's success rule: coverage above this."""
@@ -80,8 +82,7 @@ def make_world(shape: str = "T", max_episode_steps: int = 300) -> gym.Env:
     """The PushT env (``obs_type="state"``) with its ``shape`` block, under a ``max_episode_steps`` time limit."""
     if shape not in SHAPES:
         raise ValueError(f"shape must be one of {SHAPES}, got {shape!r}")
-    if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, int) or max_episode_steps < 1:
-        raise ValueError(f"max_episode_steps must be a positive int, got {max_episode_steps!r}")
+    check_count(max_episode_steps, "max_episode_steps", optional=False)
     cls = _pusht() if shape == "T" else l_block_env()
     return gym.wrappers.TimeLimit(cls(obs_type="state"), max_episode_steps)
 
@@ -127,6 +128,15 @@ def to_world(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
     c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
     px, py = points[..., 0], points[..., 1]
     return np.stack([pose[..., 0] + c * px - s * py, pose[..., 1] + s * px + c * py], axis=-1)
+
+
+def to_block(points: np.ndarray, pose: np.ndarray) -> np.ndarray:
+    """World ``points (…, 2)`` in the frame of a block at ``pose = (x, y, θ)``: ``R(θ)ᵀ (p − (x, y))``, the inverse
+    of :func:`to_world`."""
+    pose = np.asarray(pose, dtype=float)
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    dx, dy = points[..., 0] - pose[..., 0], points[..., 1] - pose[..., 1]
+    return np.stack([c * dx + s * dy, -s * dx + c * dy], axis=-1)
 
 
 def coverage(shape: BlockShape, pose: np.ndarray) -> float:
