@@ -312,9 +312,9 @@ def test_unreachable_goal_names_goal():
 
 @pytest.mark.parametrize("slip", [-0.01, 1.0, 1.5, float("nan")])
 def test_bad_slip(slip):
-    with pytest.raises(ValueError, match="slip must be in"):
+    with pytest.raises(ValueError, match=r"GridWorld: slip = .*: must be a finite real number in \[0, 1\)$"):
         GridWorld(slip=slip)
-    with pytest.raises(ValueError, match="slip must be in"):
+    with pytest.raises(ValueError, match=r"BatchedGridWorld: slip = .*: must be a finite real number in \[0, 1\)$"):
         BatchedGridWorld(4, slip=slip)
 
 

@@ -119,7 +119,7 @@ def test_bad_continuous_torque_raises(action):
 
 @pytest.mark.parametrize("value", [1, "yes", None, 1.0])
 def test_continuous_must_be_a_bool(value):
-    with pytest.raises(ValueError, match="continuous must be a bool"):
+    with pytest.raises(ValueError, match=r"PendulumEnv: continuous = .*: must be a bool \(got "):
         PendulumEnv(continuous=value)
 
 

@@ -12,7 +12,8 @@ import math
 
 import numpy as np
 
-from .grid_model import CellSpec, LazyExactModel, init_model, slip_thresholds
+from .grid_model import GRID_PARAMETERS, CellSpec, LazyExactModel, init_model, slip_thresholds
+from .validation import LIMITS, declare, integer
 from .layout import MOVES, Layout
 from .layouts import FOUR_ROOMS, G1, START
 
@@ -40,6 +41,7 @@ class BatchedGridWorld(LazyExactModel):
     probabilities are those of :class:`~worlds.grid.GridWorld` to float64 resolution.
     """
 
+    @declare(**GRID_PARAMETERS, n_envs=integer(ge=1, le=LIMITS["n_envs"]))
     def __init__(
         self,
         n_envs: int,
@@ -51,9 +53,7 @@ class BatchedGridWorld(LazyExactModel):
         step_reward: float = 0.0,
         max_episode_steps: int | None = None,
     ):
-        if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
-            raise ValueError(f"n_envs must be a positive integer, got {n_envs!r}")
-        self.n_envs = int(n_envs)
+        self.n_envs = n_envs
         reward_to = init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
         n = self.n_cells
 

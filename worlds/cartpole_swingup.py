@@ -84,6 +84,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .render import FrameRendering
+from .validation import LIMITS, choice, declare, integer, optional, real
 
 GRAVITY = 9.82
 """``g`` (m/s²), as in ``dynamics_cp.m``."""
@@ -147,38 +148,21 @@ def cost(states: Any, pole_length: float = POLE_LENGTH, width: float = COST_WIDT
     return 1.0 - np.exp(-tip_distance(states, pole_length) ** 2 / (2 * width ** 2))
 
 
-def _positive(value: Any, name: str, allow_zero: bool = False) -> float:
-    ok = not isinstance(value, (bool, np.bool_)) and isinstance(value, (int, float, np.integer, np.floating)) \
-        and math.isfinite(value) and (value >= 0 if allow_zero else value > 0)
-    if not ok:
-        raise ValueError(f"{name} must be a finite real number {'≥' if allow_zero else '>'} 0, got {value!r}")
-    return float(value)
-
-
-def _count(value: Any, name: str) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-        raise ValueError(f"{name} must be an integer ≥ 1, got {value!r}")
-    return int(value)
-
-
 class CartPoleSwingUpEnv(FrameRendering, gym.Env):
     """PILCO's cart-pole swing-up (see the module docstring for the reference)."""
 
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
     window_title = "Skillworks cart-pole swing-up"
 
+    @declare(pole_length=real(gt=0), cart_mass=real(gt=0), pole_mass=real(gt=0), friction=real(ge=0),
+             max_steps=integer(ge=1, le=LIMITS["horizon"]), substeps=integer(ge=1, le=LIMITS["substeps"]),
+             init_std=real(ge=0), render_mode=optional(choice("rgb_array", "human")))
     def __init__(self, pole_length: float = POLE_LENGTH, cart_mass: float = CART_MASS, pole_mass: float = POLE_MASS,
                  friction: float = FRICTION, max_steps: int = MAX_STEPS, substeps: int = 50,
                  init_std: float = INIT_STD, render_mode: str | None = None):
-        self.params = {"pole_length": _positive(pole_length, "pole_length"),
-                       "cart_mass": _positive(cart_mass, "cart_mass"),
-                       "pole_mass": _positive(pole_mass, "pole_mass"),
-                       "friction": _positive(friction, "friction", allow_zero=True), "gravity": GRAVITY}
-        self.max_steps = _count(max_steps, "max_steps")
-        self.substeps = _count(substeps, "substeps")
-        self.init_std = _positive(init_std, "init_std", allow_zero=True)
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.params = {"pole_length": pole_length, "cart_mass": cart_mass, "pole_mass": pole_mass,
+                       "friction": friction, "gravity": GRAVITY}
+        self.max_steps, self.substeps, self.init_std = max_steps, substeps, init_std
         self.render_mode = render_mode
         self.observation_space = spaces.Box(-np.inf, np.inf, (4,), dtype=np.float64)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), dtype=np.float32)

@@ -121,6 +121,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import physics
+from .validation import declare, flag
 from .layout import Cell, Layout
 from .layouts import FOUR_ROOMS, G1
 
@@ -144,6 +145,7 @@ class FourRoomsEnv(physics.DiskWorld):
 
     window_title = "Skillworks four rooms"
 
+    @declare(**physics.disk_parameters(("human", "rgb_array")), observe_goal=flag())
     def __init__(
         self,
         layout: Layout = FOUR_ROOMS,

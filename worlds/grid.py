@@ -130,10 +130,11 @@ import gymnasium as gym
 import numpy as np
 
 from .batched_grid import BatchedGridWorld
-from .grid_model import (CellSpec, LazyExactModel, check_dynamics, dynamics_reward, init_model, outcome_lists,
-                         resolve_cell, slip_model, slip_thresholds, successor_table)
+from .grid_model import (DYNAMICS, GRID_PARAMETERS, CellSpec, LazyExactModel, dynamics_reward, init_model,
+                         outcome_lists, resolve_cell, slip_model, slip_thresholds, successor_table)
 from .layout import MOVES, Cell, Layout
 from .layouts import FOUR_ROOMS, G1, START
+from .validation import choice, declare, integer, optional
 
 __all__ = [
     "GridWorld",
@@ -276,6 +277,8 @@ class GridWorld(LazyExactModel, gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
 
+    @declare(**GRID_PARAMETERS, render_mode=optional(choice("rgb_array")), cell_px=integer(ge=4, le=256),
+             dynamics=choice(*DYNAMICS))
     def __init__(
         self,
         layout: Layout = FOUR_ROOMS,
@@ -289,12 +292,8 @@ class GridWorld(LazyExactModel, gym.Env):
         cell_px: int = 16,
         dynamics: str = "sutton1999",
     ):
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be None or one of {self.metadata['render_modes']}, got {render_mode!r}")
-        if isinstance(cell_px, bool) or int(cell_px) != cell_px or cell_px < 4:
-            raise ValueError(f"cell_px must be an integer of at least 4, got {cell_px!r}")
         reward_to = init_model(self, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps)
-        self.dynamics = check_dynamics(dynamics)
+        self.dynamics = dynamics
         self._outcomes = None
         if self.dynamics != "sutton1999":
             self.R = dynamics_reward(self.next_state, self.terminal, self.slip, self.dynamics, reward_to)
@@ -302,7 +301,7 @@ class GridWorld(LazyExactModel, gym.Env):
                               outcome_lists(self.next_state, self.terminal, self.slip, self.dynamics)]
             self.step = self._step_outcomes
         self.render_mode = render_mode
-        self.cell_px = int(cell_px)
+        self.cell_px = cell_px
         n = self.n_cells
 
         # Hot-path table: _table[s][a][k] is the successor when slip offset k turns a into (a + k) % 4;

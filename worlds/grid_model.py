@@ -40,15 +40,15 @@ row-major order) and the moves of :data:`~worlds.layout.MOVES`:
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 from gymnasium import spaces
 
 from .layout import MOVES, Cell, Layout, LayoutError
+from .validation import LIMITS, choice, declare, integer, optional, real
 
 __all__ = ["CellSpec", "resolve_cell", "successor_table", "slip_model", "sparse_slip_model", "LazyExactModel",
-           "slip_thresholds", "init_model", "DYNAMICS", "check_dynamics", "outcome_table", "dynamics_model",
+           "slip_thresholds", "init_model", "DYNAMICS", "SLIP", "GRID_PARAMETERS", "outcome_table", "dynamics_model",
            "sparse_dynamics_model", "dynamics_reward", "outcome_lists"]
 
 DYNAMICS = ("sutton1999", "bacon2017", "published_code")
@@ -71,26 +71,12 @@ def resolve_cell(layout: Layout, spec: CellSpec, what: str) -> Cell:
         raise LayoutError(f"{what}: {spec!r} is not a (row, col) cell, a layout letter or a cell index") from None
 
 
-def _check_probability(slip: float) -> float:
-    slip = float(slip)
-    if not (0.0 <= slip < 1.0):
-        raise ValueError(f"slip must be in [0, 1), got {slip!r}")
-    return slip
+SLIP = real(ge=0, lt=1)
+"""A slip probability: ``[0, 1)`` (at 1 no move ever goes where it was meant)."""
 
-
-def _check_finite(name: str, value: float) -> float:
-    value = float(value)
-    if not math.isfinite(value):
-        raise ValueError(f"{name} must be finite, got {value!r}")
-    return value
-
-
-def _check_horizon(max_episode_steps: int | None) -> int | None:
-    if max_episode_steps is None:
-        return None
-    if isinstance(max_episode_steps, bool) or int(max_episode_steps) != max_episode_steps or max_episode_steps < 1:
-        raise ValueError(f"max_episode_steps must be a positive integer or None, got {max_episode_steps!r}")
-    return int(max_episode_steps)
+GRID_PARAMETERS = dict(slip=SLIP, goal_reward=real(), step_reward=real(),
+                       max_episode_steps=optional(integer(ge=1, le=LIMITS["horizon"])))
+"""The declared parameters both grid envs share (:func:`~worlds.validation.declare`)."""
 
 
 def successor_table(layout: Layout) -> np.ndarray:
@@ -237,17 +223,16 @@ def _resolve_start_goal(layout: Layout, start, goal) -> tuple[Cell, Cell | None]
 
 
 def init_model(env, layout, start, goal, slip, goal_reward, step_reward, max_episode_steps) -> np.ndarray:
-    """Validate the arguments shared by both grid envs and set their attributes and exact model on ``env``.
+    """Set the arguments shared by both grid envs (checked by their :data:`GRID_PARAMETERS` declarations) and
+    their exact model on ``env``.
 
     Returns ``r(s')``, the reward of a step that lands in ``s'``.
     """
     if not isinstance(layout, Layout):
         raise TypeError(f"layout must be a worlds.Layout, got {type(layout).__name__}")
     env.layout = layout
-    env.slip = _check_probability(slip)
-    env.goal_reward = _check_finite("goal_reward", goal_reward)
-    env.step_reward = _check_finite("step_reward", step_reward)
-    env.max_episode_steps = _check_horizon(max_episode_steps)
+    env.slip, env.goal_reward, env.step_reward = slip, goal_reward, step_reward
+    env.max_episode_steps = max_episode_steps
     env.goal_cell, env.start_cell = _resolve_start_goal(layout, start, goal)
     n = env.n_cells = layout.n_cells
     env.goal = layout.index[env.goal_cell]
@@ -266,13 +251,7 @@ def init_model(env, layout, start, goal, slip, goal_reward, step_reward, max_epi
 
 
 # --------------------------------------------------------------------------- move rules (DYNAMICS)
-def check_dynamics(dynamics: str) -> str:
-    """``dynamics`` if it is one of :data:`DYNAMICS`, else ``ValueError`` naming it."""
-    if not isinstance(dynamics, str) or dynamics not in DYNAMICS:
-        raise ValueError(f"dynamics must be one of {list(DYNAMICS)}, got {dynamics!r}")
-    return dynamics
-
-
+@declare(slip=SLIP, dynamics=choice(*DYNAMICS))
 def outcome_table(next_state: np.ndarray, terminal: np.ndarray, slip: float,
                   dynamics: str) -> tuple[np.ndarray, np.ndarray]:
     """``succ[s, a, k]`` (int64) and ``prob[s, a, k]`` (``Σ_k prob = 1``) of a move rule (module docstring).
@@ -282,8 +261,6 @@ def outcome_table(next_state: np.ndarray, terminal: np.ndarray, slip: float,
     wall).  A cell with no free neighbour keeps the failure probability in place.  Terminal rows are
     absorbing (``succ = s``, ``prob = 1`` at ``k = 0``).  Vectorised, O(cells).
     """
-    check_dynamics(dynamics)
-    slip = _check_probability(slip)
     n, n_actions = next_state.shape
     own = np.arange(n)
     if dynamics == "sutton1999":

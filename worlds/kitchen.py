@@ -135,6 +135,7 @@ import pymunk
 from gymnasium import spaces
 
 from . import physics
+from .validation import declare, flag, integer, real
 from .layout import Cell, Layout, LayoutError
 
 KITCHEN_TEXT = """\
@@ -192,6 +193,8 @@ class KitchenEnv(physics.DiskWorld):
 
     window_title = "Skillworks kitchen"
 
+    @declare(**physics.disk_parameters(("human", "rgb_array")), n_blocks=integer(ge=1, le=64), gripper=flag(),
+             grasp_margin=real(gt=0, le=0.5), floor_friction=real(gt=0), observe_targets=flag())
     def __init__(
         self,
         layout: Layout = KITCHEN,
@@ -224,17 +227,10 @@ class KitchenEnv(physics.DiskWorld):
             layout, action_type, reward, shaping, max_episode_steps, substeps, dt, max_speed, radius,
             max_force, accel, friction, render_mode, render_size,
         )
-        if isinstance(n_blocks, (bool, np.bool_)) or not isinstance(n_blocks, (int, np.integer)) or n_blocks < 1:
-            raise ValueError(f"n_blocks must be a positive integer, got {n_blocks!r}")
-        for name, value in (("floor_friction", floor_friction), ("grasp_margin", grasp_margin)):
-            if not physics.check_real(name, value) > 0:
-                raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-        if grasp_margin > 0.5:
-            raise ValueError(f"grasp_margin must lie in (0, 0.5], got {grasp_margin!r}")
         h = self.dt / self.substeps
         # floor friction is a joint to rest: like the drive joint it may change a block's speed by ≤ 4·(2·max_speed) a substep
-        physics.check_joint_accel("floor_friction", float(floor_friction), 2.0 * self.max_speed, h)
-        n = int(n_blocks)
+        physics.check_joint_accel("floor_friction", floor_friction, 2.0 * self.max_speed, h)
+        n = n_blocks
         self.block_sizes = _per_block("block_size", block_size, n)
         self.block_masses = _per_block("block_mass", block_mass, n)
         self._half = np.asarray(self.block_sizes) / 2
@@ -292,7 +288,7 @@ class KitchenEnv(physics.DiskWorld):
         self._spawn_cells = [c for c in layout.cells if c not in self._in_target]
 
         self.n_blocks = n
-        self.gripper = bool(gripper)
+        self.gripper = gripper
         self.grasp_margin = float(grasp_margin)
         self.floor_friction = float(floor_friction)
         self.observe_targets = bool(observe_targets)

@@ -123,6 +123,7 @@ import numpy as np
 
 from .kitchen import KITCHEN, TARGETS, KitchenEnv
 from .layout import Cell
+from .validation import declare, flag
 
 __all__ = ["REGIONS", "SHELF", "DOORWAY", "BLOCKER_CELL", "DISHES", "DIFFICULTIES", "PER_REGION", "HARD_TASKS",
            "KitchenTask", "make_task", "draw_targets", "target_draws", "order_probability", "KitchenOrderEnv"]
@@ -245,15 +246,14 @@ def order_probability(n_dishes: int, difficulty: int) -> float:
 class KitchenOrderEnv(KitchenEnv):
     """The kitchen with stacking, blocking and nesting rules and per-episode targets (module docstring)."""
 
+    @declare(gripper=flag())
     def __init__(self, n_dishes: int = 4, difficulty: int = 1, task_seed: int = 0, gripper: bool = True,
                  max_episode_steps: int | None = None, render_mode: str | None = None, render_size: int = 256,
                  reward: str = "sparse"):
         self.task = make_task(n_dishes, difficulty, task_seed)
         self.task_seed = int(task_seed)
-        if not isinstance(gripper, (bool, np.bool_)):
-            raise ValueError(f"gripper must be a bool, got {gripper!r}")
         steps = 150 * self.task.n_dishes if max_episode_steps is None else max_episode_steps
-        self._kitchen = {"layout": KITCHEN, "n_blocks": self.task.n_dishes, "gripper": bool(gripper),
+        self._kitchen = {"layout": KITCHEN, "n_blocks": self.task.n_dishes, "gripper": gripper,
                          "max_episode_steps": steps, "render_mode": render_mode, "render_size": render_size,
                          "observe_targets": True, "reward": reward}
         self.targets: tuple[int, ...] = draw_targets(self.task.n_dishes, np.random.default_rng(self.task_seed))

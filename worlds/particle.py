@@ -80,6 +80,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .render import FrameRendering
+from .validation import LIMITS, choice, declare, integer, optional
 
 MASS = 1.0
 DT = 0.01
@@ -169,15 +170,11 @@ class ParticleEnv(FrameRendering, gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
     window_title = "Skillworks particle"
 
+    @declare(max_steps=integer(ge=1, le=LIMITS["horizon"]), reset_mode=choice("origin", "uniform"),
+             render_mode=optional(choice("rgb_array", "human")))
     def __init__(self, max_steps: int = 200, reset_mode: str = "origin", target=TARGET,
                  render_mode: str | None = None):
-        if reset_mode not in ("origin", "uniform"):
-            raise ValueError(f"reset_mode must be 'origin' or 'uniform', got {reset_mode!r}")
-        if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer ≥ 1, got {max_steps!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.max_steps = int(max_steps)
+        self.max_steps = max_steps
         self.reset_mode = reset_mode
         try:
             t = np.asarray(target)

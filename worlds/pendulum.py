@@ -78,6 +78,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .render import FrameRendering
+from .validation import LIMITS, choice, declare, flag, integer, optional, real
 
 CONTROLS = (-5.0, 0.0, 5.0)
 GRAVITY = 9.81
@@ -101,22 +102,13 @@ class PendulumEnv(FrameRendering, gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 20}
     window_title = "Skillworks pendulum"
 
+    @declare(max_steps=integer(ge=1, le=LIMITS["horizon"]), reset_mode=choice("rest", "uniform"), damping=real(ge=0),
+             continuous=flag(), render_mode=optional(choice("rgb_array", "human")))
     def __init__(self, max_steps: int = 100, reset_mode: str = "rest", damping: float = 0.0,
                  continuous: bool = False, render_mode: str | None = None):
-        if reset_mode not in ("rest", "uniform"):
-            raise ValueError(f"reset_mode must be 'rest' or 'uniform', got {reset_mode!r}")
-        if isinstance(max_steps, (bool, np.bool_)) or not isinstance(max_steps, (int, np.integer)) or max_steps < 1:
-            raise ValueError(f"max_steps must be an integer ≥ 1, got {max_steps!r}")
-        if isinstance(damping, (bool, np.bool_)) or not isinstance(damping, (int, float, np.integer, np.floating)) \
-                or not (damping >= 0 and math.isfinite(damping)):
-            raise ValueError(f"damping must be a finite real number ≥ 0, got {damping!r}")
-        if not isinstance(continuous, (bool, np.bool_)):
-            raise ValueError(f"continuous must be a bool, got {continuous!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
-        self.max_steps, self.reset_mode, self.damping = int(max_steps), reset_mode, float(damping)
+        self.max_steps, self.reset_mode, self.damping = max_steps, reset_mode, damping
         self.render_mode = render_mode
-        self.controls, self.continuous = CONTROLS, bool(continuous)
+        self.controls, self.continuous = CONTROLS, continuous
         self.observation_space = spaces.Box(np.array([0.0, -MAX_SPEED]), np.array([TWO_PI, MAX_SPEED]),
                                             dtype=np.float64)
         self.action_space = (spaces.Box(-MAX_TORQUE, MAX_TORQUE, (1,), dtype=np.float32) if self.continuous

@@ -52,6 +52,7 @@ from .geometry import (WALL_THICKNESS, Rect, box_corners, cell_center, cell_of, 
                        free_mask, hallway_of, polygon_rect_penetration, room_of, wall_rects)
 from .layout import Cell, Layout, LayoutError
 from .render import FrameRendering
+from .validation import LIMITS, choice, integer, optional, real
 
 __all__ = [
     "AGENT_FRICTION", "BLOCK_FRICTION", "COLLISION_SLOP", "FAST", "IDLE_SPEED", "WALL_FRICTION", "WALL_THICKNESS",
@@ -435,6 +436,18 @@ def add_block(
     return Block(body, shape, (pivot, gear), (w / 2, h / 2))
 
 
+def disk_parameters(render_modes: tuple[str, ...]) -> dict[str, Any]:
+    """The declared parameters (:func:`~worlds.validation.declare`) every disk world shares, for a world that
+    renders in ``render_modes``.  Sizes are bounded by :data:`~worlds.validation.LIMITS`; the radius must let
+    the disk pass a one-cell hallway and exceed the contact slop."""
+    positive = real(gt=0)
+    return dict(action_type=choice("velocity", "force"), reward=choice("sparse", "dense"), shaping=real(),
+                max_episode_steps=integer(ge=1, le=LIMITS["horizon"]), substeps=integer(ge=1, le=LIMITS["substeps"]),
+                dt=positive, max_speed=positive, radius=real(gt=4 * COLLISION_SLOP, lt=0.5), max_force=positive,
+                accel=positive, friction=positive, render_mode=optional(choice(*render_modes)),
+                render_size=integer(ge=16, le=4096))
+
+
 # ---------------------------------------------------------------- the env base shared by the pymunk worlds
 class DiskWorld(FrameRendering, gym.Env):
     """What FourRooms and Kitchen share: the disk agent's parameters, cell helpers, the step command, rendering.
@@ -462,46 +475,27 @@ class DiskWorld(FrameRendering, gym.Env):
         render_mode: str | None,
         render_size: int,
     ) -> None:
-        """Check and store the parameters every disk world has (errors name the parameter)."""
+        """Store the parameters every disk world has (declared by :data:`DISK_PARAMETERS`) after the containment
+        rules, which tie several of them together, hold."""
         if not isinstance(layout, Layout):
             raise TypeError(f"layout must be a worlds.Layout, got {type(layout).__name__}")
-        if action_type not in ("velocity", "force"):
-            raise ValueError(f"action_type must be 'velocity' or 'force', got {action_type!r}")
-        if reward not in ("sparse", "dense"):
-            raise ValueError(f"reward must be 'sparse' or 'dense', got {reward!r}")
-        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
-            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None, got {render_mode!r}")
-        for name, value in (("substeps", substeps), ("max_episode_steps", max_episode_steps)):
-            if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
-        for name, value in (("dt", dt), ("max_speed", max_speed), ("radius", radius), ("max_force", max_force),
-                            ("accel", accel), ("friction", friction)):
-            _positive(name, value)
-        check_real("shaping", shaping)
-        if not isinstance(render_size, (int, np.integer)) or isinstance(render_size, bool) or render_size < 16:
-            raise ValueError(f"render_size must be an integer ≥ 16, got {render_size!r}")
-        if not 4 * COLLISION_SLOP < radius < 0.5:
-            raise ValueError(
-                f"radius must lie in ({4 * COLLISION_SLOP}, 0.5) so the disk fits a one-cell hallway and exceeds "
-                f"the contact slop, got {radius!r}"
-            )
         # the containment rules (see the module docstring); the drive joint is accel (velocity) or friction (force)
         check_containment(max_speed, dt / substeps, radius, accel if action_type == "velocity" else friction,
                           "accel" if action_type == "velocity" else "friction")
         self.layout = layout
         self.action_type = action_type
         self.reward_type = reward
-        self.shaping = float(shaping)
-        self.max_episode_steps = int(max_episode_steps)
-        self.substeps = int(substeps)
-        self.dt = float(dt)
-        self.max_speed = float(max_speed)
-        self.radius = float(radius)
-        self.max_force = float(max_force)
-        self.accel = float(accel)
-        self.friction = float(friction)
+        self.shaping = shaping
+        self.max_episode_steps = max_episode_steps
+        self.substeps = substeps
+        self.dt = dt
+        self.max_speed = max_speed
+        self.radius = radius
+        self.max_force = max_force
+        self.accel = accel
+        self.friction = friction
         self.render_mode = render_mode
-        self.render_size = int(render_size)
+        self.render_size = render_size
         self.wall_rects = wall_rects(layout)
         self._renderer = None
         self._window = None

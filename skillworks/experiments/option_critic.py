@@ -60,7 +60,8 @@ from options.env import OptionsEnv
 from options.learners import SARSA
 from options.option import Option
 from worlds.grid import GridWorld
-from worlds.grid_model import DYNAMICS, check_dynamics
+from worlds.grid_model import DYNAMICS
+from worlds.validation import check, choice
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2
 
@@ -190,7 +191,7 @@ class TransferConfig:
                 raise ValueError(f"unknown variant {v!r}; choose from {list(VARIANTS)}")
         check_ranges(self, positive=("seeds", "episodes", "max_steps", "smooth"), probabilities=("sarsa_epsilon",),
                      discounts=("gamma", "sarsa_alpha"))
-        check_dynamics(self.dynamics)
+        check(self.dynamics, choice(*DYNAMICS), "dynamics")
         self.deliberation_cost = check_deliberation_cost(self.deliberation_cost)
         self.duration_costs = tuple(check_deliberation_cost(c) for c in self.duration_costs)
         if not np.isfinite(self.termination_reg):

@@ -1,0 +1,246 @@
+"""Declared parameters: one declaration per parameter gives its check, its error message and its row on the limits page.
+
+A constructor states what each parameter may be, once, beside its signature::
+
+    @declare(slip=real(ge=0, lt=1), goal_reward=real(), max_episode_steps=optional(integer(ge=1)))
+    def __init__(self, layout, slip=1 / 3, goal_reward=1.0, max_episode_steps=None): ...
+
+When the object is built, :func:`declare` binds the call's arguments (defaults included),
+checks every declared one against its declaration and calls the constructor with the
+checked values (an ``int`` given for a real parameter arrives as a ``float``).  Nothing is
+checked after construction: ``step`` and the learners' inner loops never pay for it.
+
+The declarations (``real``, ``integer``, ``choice``, ``optional``) are `pydantic
+<https://docs.pydantic.dev>`_ v2 types in strict mode, checked by a cached ``TypeAdapter``.
+pydantic is used rather than hand-written checks because one declaration then yields the
+check (about 0.3 µs), the message and a JSON schema, from which :func:`describe` writes
+both the error's "allowed" clause and the limits page (:func:`limits_table`), so the two
+cannot disagree.  Strict mode is what a numeric setting needs: a bool is not a number,
+``"0.5"`` is not a number, and NaN and ±inf are not finite numbers.  numpy integers and
+floats are taken as the Python numbers they hold; ``numpy.bool_`` is refused like ``bool``.
+
+A refusal is a :class:`ParameterTypeError` (a ``TypeError``, and a ``ValueError`` as well: the
+value's type is not allowed) or an :class:`InvalidParameter` (a ``ValueError``: the type is
+right, the value is outside its range, or a :class:`Pair` of parameters is out of order).  Both messages read
+``<Owner>: <parameter> = <value>: must be <what is allowed>``.
+
+Size-like parameters (substeps, environments, layout cells, repetitions, workers) are
+declared with an upper bound from :data:`LIMITS`, checked before anything is allocated.
+"""
+
+from __future__ import annotations
+
+import functools
+import inspect
+import math
+import os
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal, TypeVar
+
+import numpy as np
+from pydantic import Field, Strict, TypeAdapter, ValidationError
+
+__all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "choice", "optional", "flag", "Pair",
+           "declare", "check", "describe", "declarations", "limits_table", "LIMITS", "max_workers"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+LIMITS: dict[str, int] = {
+    "substeps": 1_000,
+    "n_envs": 1 << 20,
+    "layout_cells": 1 << 24,
+    "bootstrap_reps": 1_000_000,
+    "horizon": 1 << 30,
+    "size": 1 << 20,
+}
+"""The documented upper bound of each kind of size-like parameter, checked before any allocation:
+physics substeps per step; environments of a batched world; free cells of a layout (4096 × 4096);
+bootstrap repetitions; an episode's step limit; any other size (hidden units, basis functions)."""
+
+
+class InvalidParameter(ValueError):
+    """A parameter of an allowed type whose value is outside what is allowed (or a pair out of order)."""
+
+
+class ParameterTypeError(InvalidParameter, TypeError):
+    """A parameter whose type is not allowed: a bool, a string or ``None`` where a number belongs, …
+
+    It is a ``TypeError``, and also an :class:`InvalidParameter` (a ``ValueError``), so that the
+    library's one rule holds for every bad setting: ``except ValueError`` catches it."""
+
+
+def real(*, ge: float | None = None, gt: float | None = None, le: float | None = None,
+         lt: float | None = None) -> Any:
+    """A finite real number (an ``int`` or ``float``, never a bool or a string) within the given bounds."""
+    return Annotated[float, Strict(), Field(allow_inf_nan=False, ge=ge, gt=gt, le=le, lt=lt)]
+
+
+def integer(*, ge: int | None = None, le: int | None = None) -> Any:
+    """An integer (a Python or numpy integer, never a bool, a float or a string) within the given bounds."""
+    return Annotated[int, Strict(), Field(ge=ge, le=le)]
+
+
+def choice(*options: str) -> Any:
+    """One of the strings ``options``."""
+    return Literal[options]
+
+
+def optional(spec: Any) -> Any:
+    """``spec`` or ``None``."""
+    return spec | None
+
+
+def flag() -> Any:
+    """A bool (``True`` or ``False``; ``numpy.bool_`` too, never ``0``, ``1`` or a string)."""
+    return Annotated[bool, Strict()]
+
+
+def max_workers() -> int:
+    """The number of cores this process may use: the upper bound of every ``workers`` setting."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+@dataclass(frozen=True)
+class Pair:
+    """Two declared parameters that must be ordered: ``low ≤ high`` (``low < high`` when ``strict``)."""
+
+    low: str
+    high: str
+    strict: bool = False
+
+    def check(self, owner: str, values: dict[str, Any]) -> None:
+        lo, hi = values.get(self.low), values.get(self.high)
+        if lo is None or hi is None:
+            return
+        if (lo >= hi) if self.strict else (lo > hi):
+            raise InvalidParameter(f"{owner}: {self.low} = {lo!r} and {self.high} = {hi!r}: must be "
+                                   f"{self.low} {'<' if self.strict else '≤'} {self.high}")
+
+
+@functools.cache
+def _adapter(spec: Any) -> TypeAdapter:
+    return TypeAdapter(spec)
+
+
+def _number(value: float) -> str:
+    return str(int(value)) if float(value).is_integer() and abs(value) < 1e15 else f"{value:.6g}"
+
+
+def _bound(schema: dict[str, Any]) -> str:
+    kind = {"number": "a finite real number", "integer": "an integer", "boolean": "a bool"}.get(schema.get("type"))
+    if "enum" in schema or "const" in schema:
+        values = schema.get("enum", [schema.get("const")])
+        return "one of " + ", ".join(repr(v) for v in values)
+    if kind is None:
+        return "a value of the declared type"
+    lo = (f"[{_number(schema['minimum'])}" if "minimum" in schema else
+          f"({_number(schema['exclusiveMinimum'])}" if "exclusiveMinimum" in schema else None)
+    hi = (f"{_number(schema['maximum'])}]" if "maximum" in schema else
+          f"{_number(schema['exclusiveMaximum'])})" if "exclusiveMaximum" in schema else None)
+    if lo and hi:
+        return f"{kind} in {lo}, {hi}"
+    if lo:
+        return f"{kind} {'≥' if lo[0] == '[' else '>'} {lo[1:]}"
+    if hi:
+        return f"{kind} {'≤' if hi[-1] == ']' else '<'} {hi[:-1]}"
+    return kind
+
+
+def describe(spec: Any) -> str:
+    """What ``spec`` allows, in words, from its JSON schema: ``"a finite real number in [0, 1)"``, ``"… or None"``."""
+    schema = _adapter(spec).json_schema()
+    parts = schema.get("anyOf", [schema])
+    words = [_bound(p) for p in parts if p.get("type") != "null"]
+    if len(words) < len(parts):
+        words.append("None")
+    return " or ".join(words)
+
+
+_TYPE_ERRORS = {"float_type", "int_type", "bool_type", "literal_error", "none_required", "is_instance_of",
+                "string_type"}
+
+
+def check(value: Any, spec: Any, name: str, owner: str = "") -> Any:
+    """``value`` checked against ``spec`` (numpy scalars taken as Python numbers); a refusal names ``owner``,
+    ``name``, the value and :func:`describe`'s words."""
+    if isinstance(value, np.integer):
+        value = int(value)
+    elif isinstance(value, np.floating):
+        value = float(value)
+    elif isinstance(value, np.bool_):
+        value = bool(value)
+    try:
+        return _adapter(spec).validate_python(value)
+    except ValidationError as e:
+        kinds = {err["type"] for err in e.errors()}
+        where = f"{owner}: " if owner else ""
+        shown = repr(value) if not isinstance(value, float) or math.isfinite(value) else str(value)
+        message = f"{where}{name} = {shown[:80]}: must be {describe(spec)}"
+        if kinds <= _TYPE_ERRORS:
+            raise ParameterTypeError(f"{message} (got {type(value).__name__})") from None
+        raise InvalidParameter(message) from None
+
+
+_DECLARED: dict[str, tuple[Callable[..., Any], dict[str, Any], tuple[Pair, ...]]] = {}
+
+
+def declare(*pairs: Pair, **specs: Any) -> Callable[[F], F]:
+    """Check the declared parameters of the decorated function (a constructor, usually) each time it is called.
+
+    ``specs`` maps parameter names to declarations; ``pairs`` are orderings among them.  A
+    name that is not a parameter of the function is a mistake in the declaration and is
+    refused when the module is imported.
+    """
+    def decorate(fn: F) -> F:
+        signature = inspect.signature(fn)
+        unknown = [n for n in list(specs) + [p.low for p in pairs] + [p.high for p in pairs]
+                   if n not in signature.parameters]
+        if unknown:
+            raise TypeError(f"declare: {fn.__qualname__} has no parameter {unknown[0]!r}")
+        owner = fn.__qualname__.removesuffix(".__init__")
+
+        @functools.wraps(fn)
+        def checked(*args: Any, **kwargs: Any) -> Any:
+            bound = signature.bind(*args, **kwargs)
+            bound.apply_defaults()
+            arguments = bound.arguments
+            for name, spec in specs.items():
+                arguments[name] = check(arguments[name], spec, name, owner)
+            for pair in pairs:
+                pair.check(owner, arguments)
+            return fn(*bound.args, **bound.kwargs)
+
+        checked.__declared__ = (specs, pairs)  # type: ignore[attr-defined]
+        _DECLARED[f"{fn.__module__}.{fn.__qualname__}"] = (checked, specs, pairs)
+        return checked  # type: ignore[return-value]
+
+    return decorate
+
+
+def declarations() -> dict[str, tuple[dict[str, Any], tuple[Pair, ...]]]:
+    """Every declared function of the modules imported so far: ``"module.Qualname.__init__"`` → (specs, pairs)."""
+    return {key: (specs, pairs) for key, (_, specs, pairs) in _DECLARED.items()}
+
+
+def limits_table(modules: tuple[str, ...] | None = None) -> str:
+    """The declared parameters as a Markdown table (owner, parameter, what is allowed), sorted by owner.
+
+    ``modules`` keeps the declarations of modules whose name starts with one of them.  The limits
+    page of the docs holds this table, and a test regenerates it.
+    """
+    rows = ["| where | parameter | allowed |", "|---|---|---|"]
+    for key in sorted(_DECLARED):
+        _, specs, pairs = _DECLARED[key]
+        if modules is not None and not key.startswith(modules):
+            continue
+        owner = key.removesuffix(".__init__")
+        for name, spec in specs.items():
+            rows.append(f"| `{owner}` | `{name}` | {describe(spec)} |")
+        for pair in pairs:
+            rows.append(f"| `{owner}` | `{pair.low}`, `{pair.high}` | {pair.low} {'<' if pair.strict else '≤'} "
+                        f"{pair.high} |")
+    return "\n".join(rows) + "\n"
