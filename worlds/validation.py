@@ -202,6 +202,8 @@ def declare(*pairs: Pair, **specs: Any) -> Callable[[F], F]:
         if unknown:
             raise TypeError(f"declare: {fn.__qualname__} has no parameter {unknown[0]!r}")
         owner = fn.__qualname__.removesuffix(".__init__")
+        if "." not in fn.__qualname__:  # a function: named with its module, as in checkpoint.load
+            owner = f"{fn.__module__.rsplit('.', 1)[-1]}.{owner}"
 
         @functools.wraps(fn)
         def checked(*args: Any, **kwargs: Any) -> Any:

@@ -30,6 +30,8 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import check, declare, integer, optional, real
+
 FORMAT = 1
 META_KEY = "__skillworks__"
 
@@ -225,6 +227,7 @@ def limits(**raised: float):
     unknown = sorted(set(raised) - set(_LIMITS.get()))
     if unknown:
         raise TypeError(f"unknown checkpoint limit(s) {unknown}; the limits are {sorted(_LIMITS.get())}")
+    raised = {name: check(value, LOAD_LIMITS[name], name, "checkpoint.limits") for name, value in raised.items()}
     token = _LIMITS.set(_LIMITS.get() | raised)
     try:
         yield
@@ -232,6 +235,12 @@ def limits(**raised: float):
         _LIMITS.reset(token)
 
 
+LOAD_LIMITS = {"max_bytes": integer(ge=1), "max_total_bytes": integer(ge=1), "max_ratio": real(ge=1),
+               "max_members": integer(ge=1)}
+"""What each load limit may be: a positive size, and a ratio ≥ 1 (NaN would turn the inflation check off)."""
+
+
+@declare(**{name: optional(spec) for name, spec in LOAD_LIMITS.items()})
 def load(path: str | os.PathLike, kind: str | None = None, versions: tuple[int, ...] | None = None, *,
          max_bytes: int | None = None, max_total_bytes: int | None = None, max_ratio: float | None = None,
          max_members: int | None = None) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
