@@ -28,17 +28,20 @@ import re
 import sys
 import threading
 from pathlib import Path
-from typing import Annotated, Any, Generic, TypeVar
+from typing import Annotated, Any, Generic, TypeVar, get_args, get_origin, get_type_hints
 from collections.abc import Callable
 
 import numpy as np
 import tyro
 from tyro.constructors import ConstructorRegistry, StructConstructorSpec, StructTypeInfo
 
+from worlds.validation import (InvalidParameter, check, check_fields, check_folder, integer, max_workers,
+                               real)
+
 from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
 
-__all__ = ["UsageError", "Command", "check_ranges", "check_seed", "version_line", "tyro_message", "parse", "command_main",
-           "experiment_main", "doc_summary", "plain_text", "negated_help", "HELP_REGISTRY"]
+__all__ = ["UsageError", "Command", "check_ranges", "check_workers", "check_seed", "version_line", "tyro_message",
+           "parse", "command_main", "experiment_main", "doc_summary", "plain_text", "negated_help", "HELP_REGISTRY"]
 
 T = TypeVar("T")
 
@@ -137,23 +140,50 @@ class Command(Generic[T]):
 
 def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tuple[str, ...] = (),
                  probabilities: tuple[str, ...] = (), discounts: tuple[str, ...] = ()) -> None:
-    """The range checks every experiment config makes in ``__post_init__``: a ``ValueError`` naming the
-    first field that is not ``≥ 1`` (``positive``), ``≥ 0`` (``non_negative``), in ``[0, 1]``
-    (``probabilities``) or in ``(0, 1]`` (``discounts``).  A ``seed`` field, when the config has
-    one, is checked too (:func:`check_seed`)."""
-    check_seed(config)
-    for name in positive:
-        if getattr(config, name) < 1:
-            raise ValueError(f"{name} must be positive, got {getattr(config, name)}")
-    for name in non_negative:
-        if getattr(config, name) < 0:
-            raise ValueError(f"{name} must be ≥ 0, got {getattr(config, name)}")
-    for name in probabilities:
-        if not 0.0 <= getattr(config, name) <= 1.0:
-            raise ValueError(f"{name} is a probability in [0, 1], got {getattr(config, name)}")
-    for name in discounts:
-        if not 0.0 < getattr(config, name) <= 1.0:
-            raise ValueError(f"{name} must be in (0, 1], got {getattr(config, name)}")
+    """The checks every experiment config makes in ``__post_init__``, through
+    :func:`worlds.validation.check_fields`: the fields named are ``≥ 1`` (``positive``), ``≥ 0``
+    (``non_negative``), in ``[0, 1]`` (``probabilities``) or in ``(0, 1]`` (``discounts``), as an
+    integer or a finite real number by the field's annotation; a ``seed`` is an integer ≥ 0;
+    ``workers`` is at most this machine's cores; every other ``int``, ``float``, ``bool`` or
+    ``Literal`` field has its annotated type (never a bool for a number), and a tuple of names
+    names each once.  A refusal is a ``ValueError`` naming the field, the value and what is allowed."""
+    hints = get_type_hints(type(config), include_extras=True)
+
+    def number(name: str, **bounds: float) -> Any:
+        kind = _base(hints.get(name))
+        return integer(**bounds) if kind is int else real(**bounds)
+
+    specs: dict[str, Any] = {}
+    for names, bounds in ((positive, {"ge": 1}), (non_negative, {"ge": 0}), (probabilities, {"ge": 0, "le": 1}),
+                          (discounts, {"gt": 0, "le": 1})):
+        specs.update({name: number(name, **bounds) for name in names})
+    if hasattr(config, "seed"):
+        specs["seed"] = integer(ge=0)
+    if hasattr(config, "workers"):
+        check_workers(config.workers, type(config).__name__)
+    check_fields(config, **specs)
+    if getattr(config, "skills_from", None) is not None:
+        check_folder(config.skills_from, "skills_from", type(config).__name__, exists=True)
+
+
+def check_workers(workers: Any, owner: str = "") -> int:
+    """``workers`` if it is an integer from 1 to this machine's cores (:func:`worlds.validation.max_workers`),
+    else a ``ValueError`` that gives the number of cores: more processes than cores only slow a run down, and
+    thousands of them stall the machine."""
+    workers = check(workers, integer(ge=1), "workers", owner)
+    cores = max_workers()
+    if workers > cores:
+        raise InvalidParameter(f"{owner + ': ' if owner else ''}workers = {workers}: this machine has {cores} "
+                               f"core{'s' if cores > 1 else ''}; at most {cores} workers")
+    return workers
+
+
+def _base(annotation: Any) -> Any:
+    """``int`` or ``float`` out of ``Annotated[…]`` and ``… | None``."""
+    while get_origin(annotation) is Annotated:
+        annotation = get_args(annotation)[0]
+    args = [a for a in get_args(annotation) if a is not type(None)]
+    return args[0] if len(args) == 1 else annotation
 
 
 def check_seed_value(seed: Any) -> int:
@@ -239,6 +269,9 @@ def parse(cls: type[T], argv: list[str], prog: str, description: str | None = No
     ``ValueError`` while the dataclasses are built (their ``__post_init__`` checks) is a
     usage error too.
     """
+    for flag, value in [*zip(argv, argv[1:]), *(a.split("=", 1) for a in argv if a.startswith("--") and "=" in a)]:
+        if flag.startswith("--") and value == "":
+            raise UsageError(f"{flag} is empty")
     captured = io.StringIO()
     try:
         with contextlib.redirect_stderr(captured):
@@ -285,6 +318,10 @@ def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[st
     def body(argv: list[str]) -> int:
         args = parse(cls, argv, prog, description)
         out = args.out if args.out is not None else default_run_dir(command)
+        try:
+            check_folder(out, "--out", exists=False)
+        except ValueError as e:
+            raise UsageError(str(e)) from None
         try:
             summary = run(args.config, out, progress=not args.quiet, tensorboard=args.tensorboard)
         except RunFolderError as e:

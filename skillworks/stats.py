@@ -30,7 +30,8 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats as _scipy_stats
+
+from worlds.validation import LIMITS, InvalidParameter, declare, integer, real
 
 Statistic = Callable[[np.ndarray], np.ndarray]
 
@@ -60,8 +61,10 @@ def median(scores: np.ndarray) -> np.ndarray:
 
 def iqm(scores: np.ndarray) -> np.ndarray:
     """The interquartile mean over runs and tasks: ``trim_mean(x, 0.25)`` of the pooled scores."""
+    from scipy.stats import trim_mean  # imported when first used: scipy.stats takes 0.6 s to import
+
     x = np.asarray(scores)
-    return _scipy_stats.trim_mean(x.reshape(*x.shape[:-2], -1), 0.25, axis=-1)
+    return trim_mean(x.reshape(*x.shape[:-2], -1), 0.25, axis=-1)
 
 
 def optimality_gap(scores: np.ndarray, target: float = 1.0) -> np.ndarray:
@@ -86,17 +89,20 @@ class Interval:
         return f"{self.point:.4g} [{self.low:.4g}, {self.high:.4g}]"
 
 
-def _check_bootstrap(reps: int, confidence: float) -> None:
-    if isinstance(reps, bool) or not isinstance(reps, (int, np.integer)) or reps < 1:
-        raise ValueError(f"reps must be a positive integer, got {reps!r}")
-    if not 0.0 < float(confidence) < 1.0:
-        raise ValueError(f"confidence must lie in (0, 1), got {confidence!r}")
+BOOTSTRAP = dict(reps=integer(ge=1, le=LIMITS["bootstrap_reps"]), confidence=real(gt=0, lt=1), seed=integer(ge=0))
+"""The declared bootstrap parameters of every interval function (:func:`~worlds.validation.declare`)."""
+
+MAX_RESAMPLED = 1 << 27
+"""At most this many resampled scores (1 GiB of float64) in one bootstrap: ``reps × runs × tasks``."""
 
 
 def resample(scores: np.ndarray, reps: int, rng: np.random.Generator) -> np.ndarray:
     """``reps`` stratified bootstrap replicates ``(reps, n_runs, n_tasks[, ...])``: the runs of each task
     are drawn with replacement, independently per task."""
     n_runs, n_tasks = scores.shape[:2]
+    if reps * scores.size > MAX_RESAMPLED:
+        raise InvalidParameter(f"resample: reps = {reps} × {scores.size} scores = {reps * scores.size:,} resampled "
+                               f"values: must be at most {MAX_RESAMPLED:,} (lower reps)")
     idx = rng.integers(0, n_runs, size=(reps, n_runs, n_tasks))
     tasks = np.arange(n_tasks)[None, None, :]
     return scores[idx, tasks]
@@ -108,17 +114,18 @@ def _percentiles(point, replicates: np.ndarray, confidence: float) -> tuple[np.n
     return np.minimum(low, point), np.maximum(high, point)
 
 
+@declare(**BOOTSTRAP)
 def interval(scores, statistic: Statistic = iqm, reps: int = 2000, confidence: float = 0.95,
              seed: int = 0) -> Interval:
     """``statistic(scores)`` with its stratified-bootstrap percentile interval (``reps`` replicates)."""
     x = as_scores(scores)
-    _check_bootstrap(reps, confidence)
     point = float(statistic(x))
     replicates = np.asarray(statistic(resample(x, reps, np.random.default_rng(seed))), dtype=float)
     low, high = _percentiles(point, replicates, confidence)
     return Interval(point, float(low), float(high))
 
 
+@declare(**BOOTSTRAP)
 def intervals(score_dict: dict[str, np.ndarray], statistics: dict[str, Statistic] | None = None,
               reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> dict[str, dict[str, Interval]]:
     """``{method: {aggregate: Interval}}`` for every method's scores and every aggregate (default
@@ -143,12 +150,12 @@ def _poi(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return (greater + 0.5 * equal).mean(axis=-1)
 
 
+@declare(**BOOTSTRAP)
 def improvement_interval(x, y, reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> Interval:
     """:func:`probability_of_improvement` with a stratified-bootstrap interval; ``x`` and ``y`` are
     resampled independently (as rliable does)."""
     x, y = as_scores(x, "x"), as_scores(y, "y")
     point = probability_of_improvement(x, y)
-    _check_bootstrap(reps, confidence)
     rng = np.random.default_rng(seed)
     replicates = _poi(resample(x, reps, rng), resample(y, reps, rng))
     low, high = _percentiles(point, replicates, confidence)
@@ -164,18 +171,19 @@ def performance_profile(scores, taus: Sequence[float]) -> np.ndarray:
     return (x[..., None] > t).mean(axis=(-3, -2))
 
 
+@declare(**BOOTSTRAP)
 def profile_band(scores, taus: Sequence[float], reps: int = 2000, confidence: float = 0.95,
                  seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The performance profile at ``taus`` with its pointwise stratified-bootstrap band ``(point, low, high)``."""
     x = as_scores(scores)
     point = performance_profile(x, taus)
-    _check_bootstrap(reps, confidence)
     replicates = (resample(x, reps, np.random.default_rng(seed))[..., None] > np.asarray(taus, float)).mean(
         axis=(-3, -2))
     low, high = _percentiles(point, replicates, confidence)
     return point, low, high
 
 
+@declare(**BOOTSTRAP)
 def curve_band(curves, statistic: Statistic = iqm, reps: int = 2000, confidence: float = 0.95,
                seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """A sample-efficiency curve: ``statistic`` at every point of ``curves (n_runs, n_points)`` or
@@ -190,7 +198,6 @@ def curve_band(curves, statistic: Statistic = iqm, reps: int = 2000, confidence:
         raise ValueError(f"curves must be (n_runs, n_points) or (n_runs, n_tasks, n_points), got shape {c.shape}")
     if not np.all(np.isfinite(c)):
         raise ValueError("curves hold a non-finite value (nan or inf)")
-    _check_bootstrap(reps, confidence)
     n_runs, n_tasks, n_points = c.shape
     point = np.asarray(statistic(np.moveaxis(c, 2, 0)), dtype=float)           # (n_points,)
     idx = np.random.default_rng(seed).integers(0, n_runs, size=(reps, n_runs, n_tasks))

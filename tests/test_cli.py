@@ -125,26 +125,38 @@ def test_continuous_world_has_its_own_flags(capsys):
 # --------------------------------------------------------------------------- usage errors
 
 @pytest.mark.parametrize("args, message", [
-    (["hallway", "--episodes", "-5"], "episodes must be positive, got -5"),
-    (["hallway", "--slip", "2"], "slip is a probability in [0, 1], got 2.0"),
+    (["hallway", "--episodes", "-5"], "HallwayConfig: episodes = -5: must be an integer ≥ 1"),
+    (["hallway", "--slip", "2"], "HallwayConfig: slip = 2.0: must be a finite real number in [0, 1]"),
+    (["hallway", "--slip", "nan"], "HallwayConfig: slip = nan: must be a finite real number in [0, 1]"),
+    (["hallway", "--goals", "G1", "G1"], "HallwayConfig: goals = ('G1', 'G1'): names 'G1' twice"),
+    (["hallway", "--workers", "10000"], "HallwayConfig: workers = 10000: this machine has"),
+    (["hallway", "--out", ""], "--out is empty"),
+    (["hallway", "--out=", "--seeds", "2"], "--out is empty"),
+    (["hallway", "--out", "afile"], "--out = 'afile': 'afile' is a file, not a folder"),
+    (["hallway", "--out", "afile/run"], "--out = 'afile/run': 'afile' is a file, not a folder"),
+    (["hallway", "--world", "continuous", "--skills-from", "missing"],
+     "ContinuousConfig: skills_from = 'missing': no such folder"),
+    (["kitchen", "--skills-from", "afile"], "KitchenConfig: skills_from = 'afile': is a file, not a folder"),
     (["hallway", "--episodes", "x"], "--episodes: invalid literal for int()"),
     (["hallway", "--options", "B"], "invalid choice 'B' for argument '--options'"),
     (["hallway", "--epsiodes", "3"], "Unrecognized options: --epsiodes, 3 (did you mean --episodes?)"),
-    (["hallway", "--world", "continuous", "--episodes", "0"], "episodes must be positive, got 0"),
+    (["hallway", "--world", "continuous", "--episodes", "0"], "ContinuousConfig: episodes = 0: must be an integer ≥ 1"),
     (["kitchen", "--mode", "fly"], "invalid choice 'fly' for argument '--mode'"),
-    (["kitchen", "--n-blocks", "0"], "n_blocks must be positive, got 0"),
-    (["option-learning", "--slip", "-1"], "slip is a probability in [0, 1], got -1.0"),
-    (["ablate", "hallway-options", "--workers", "0"], "--workers must be ≥ 1, got 0"),
+    (["kitchen", "--n-blocks", "0"], "KitchenConfig: n_blocks = 0: must be an integer ≥ 1"),
+    (["option-learning", "--slip", "-1"], "slip = -1.0: must be a finite real number in [0, 1]"),
+    (["ablate", "hallway-options", "--workers", "0"], "ablate: workers = 0: must be an integer ≥ 1"),
+    (["ablate", "hallway-options", "--workers", "10000"], "ablate: workers = 10000: this machine has"),
     (["render", "GridFourRooms", "--max-steps", "0"], "--max-steps must be ≥ 1, got 0"),
 ])
 def test_bad_values_are_one_line_usage_errors_and_write_nothing(args, message, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("not a folder")
     assert cli.main(args) == 2
     captured = capsys.readouterr()
     err = captured.err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"skillworks {args[0]}: error: ") and message in err[0]
     assert captured.out == ""
-    assert list(tmp_path.iterdir()) == []                      # no run folder, nothing at all
+    assert [p.name for p in tmp_path.iterdir()] == ["afile"]   # no run folder, nothing at all
 
 
 def test_usage_error_in_a_fresh_process_has_no_traceback(tmp_path):

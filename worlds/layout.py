@@ -44,9 +44,12 @@ import gc
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import TYPE_CHECKING
 
-import networkx as nx
 import numpy as np
+
+if TYPE_CHECKING:
+    import networkx as nx
 
 Cell = tuple[int, int]
 
@@ -309,6 +312,8 @@ class Layout:
         Built from a vectorised edge list in O(cells): nodes in index order, then for each cell in
         index order its edge down and its edge right.
         """
+        import networkx as nx  # imported when a graph is first asked for: networkx takes 0.1 s to import
+
         g = nx.Graph()
         cells = self.cells
         src, dst = self._edges()

@@ -30,19 +30,23 @@ declared with an upper bound from :data:`LIMITS`, checked before anything is all
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import inspect
 import math
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Annotated, Any, Literal, TypeVar
+from pathlib import Path
+from types import UnionType
+from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin, get_type_hints
 
 import numpy as np
 from pydantic import Field, Strict, TypeAdapter, ValidationError
 
 __all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "choice", "optional", "flag", "Pair",
-           "declare", "check", "describe", "declarations", "limits_table", "LIMITS", "max_workers"]
+           "declare", "check", "check_fields", "check_folder", "describe", "declarations", "limits_table", "LIMITS",
+           "max_workers"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -246,3 +250,75 @@ def limits_table(modules: tuple[str, ...] | None = None) -> str:
             rows.append(f"| `{owner}` | `{pair.low}`, `{pair.high}` | {pair.low} {'<' if pair.strict else '≤'} "
                         f"{pair.high} |")
     return "\n".join(rows) + "\n"
+
+
+def _field_spec(annotation: Any) -> Any | None:
+    """The declaration a dataclass field's annotation implies (``int`` → :func:`integer`, ``float`` → :func:`real`,
+    ``bool`` → :func:`flag`, a ``Literal`` → :func:`choice`, each ``| None`` too); ``None`` for other types."""
+    while get_origin(annotation) is Annotated:
+        annotation = get_args(annotation)[0]
+    args = get_args(annotation)
+    if get_origin(annotation) in (Union, UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        inner = _field_spec(rest[0]) if len(rest) == 1 else None
+        return None if inner is None else optional(inner)
+    if get_origin(annotation) is Literal:
+        return annotation
+    return {int: integer(), float: real(), bool: flag()}.get(annotation)
+
+
+def _is_name_tuple(annotation: Any) -> bool:
+    while get_origin(annotation) is Annotated:
+        annotation = get_args(annotation)[0]
+    args = get_args(annotation)
+    return (get_origin(annotation) in (tuple, list) and bool(args)
+            and (args[0] is str or get_origin(args[0]) is Literal))
+
+
+def check_fields(config: Any, *pairs: Pair, **specs: Any) -> None:
+    """Check a dataclass instance's fields in place (its ``__post_init__`` calls this).
+
+    A field named in ``specs`` is checked against its declaration; every other field whose
+    annotation is ``int``, ``float``, ``bool`` or a ``Literal`` (or one of them ``| None``) is
+    checked against the declaration the annotation implies, so a bool is never taken for a
+    number, nor a string for either.  A tuple of names (``tuple[str, ...]`` or of a
+    ``Literal``) may not repeat a name.  ``pairs`` are orderings among fields.
+    """
+    owner = type(config).__name__
+    try:
+        hints = get_type_hints(type(config), include_extras=True)
+    except (NameError, TypeError):  # an annotation this module cannot resolve: only the declared fields
+        hints = {}
+    for field in dataclasses.fields(config):
+        spec = specs.get(field.name, _field_spec(hints.get(field.name)))
+        value = getattr(config, field.name)
+        if spec is not None:
+            object.__setattr__(config, field.name, check(value, spec, field.name, owner))
+        elif _is_name_tuple(hints.get(field.name)) and isinstance(value, (tuple, list)):
+            seen = set()
+            for item in value:
+                if item in seen:
+                    raise InvalidParameter(f"{owner}: {field.name} = {tuple(value)!r}: names {item!r} twice "
+                                           "(each may be given once)")
+                seen.add(item)
+    values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
+    for pair in pairs:
+        pair.check(owner, values)
+
+
+def check_folder(value: Any, name: str, owner: str = "", *, exists: bool) -> Path:
+    """``value`` as a ``Path`` if it names a folder: an existing one (``exists``), or one that can be made (it is
+    not empty, and neither it nor any folder above it is a file).  Refusals name ``owner`` and ``name``."""
+    where = f"{owner}: " if owner else ""
+    if not isinstance(value, (str, os.PathLike)):
+        raise ParameterTypeError(f"{where}{name} = {value!r}: must be a folder's path (got {type(value).__name__})")
+    if not os.fspath(value).strip():
+        raise InvalidParameter(f"{where}{name} is empty: must be a folder's path")
+    path = Path(value)
+    if exists and not path.is_dir():
+        raise InvalidParameter(f"{where}{name} = {os.fspath(value)!r}: "
+                               f"{'is a file, not a folder' if path.exists() else 'no such folder'}")
+    for part in (path, *path.parents):
+        if part.exists() and not part.is_dir():
+            raise InvalidParameter(f"{where}{name} = {os.fspath(value)!r}: {os.fspath(part)!r} is a file, not a folder")
+    return path

@@ -29,7 +29,9 @@ from typing import Annotated, Literal
 
 import tyro
 
-from ..commands import UsageError, command_main, doc_summary, parse
+from worlds.validation import check, integer
+
+from ..commands import UsageError, check_workers, command_main, doc_summary, parse
 from ..runs import RunFolderError, default_run_dir
 from .runner import Interrupted, Sweep
 from .spec import SweepConfigError, SweepSpec, load_spec
@@ -66,8 +68,9 @@ class SweepArgs:
     tensorboard package)."""
 
     def __post_init__(self):
-        if self.workers is not None and self.workers < 1:
-            raise ValueError(f"--workers must be ≥ 1, got {self.workers}")
+        if self.workers is not None:  # a Ray cluster may have more cores than this machine
+            self.workers = (check_workers(self.workers, "ablate") if self.backend == "local"
+                            else check(self.workers, integer(ge=1), "workers", "ablate"))
         if self.seeds is not None and self.seeds < 1:
             raise ValueError(f"--seeds must be ≥ 1, got {self.seeds}")
 
