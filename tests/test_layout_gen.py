@@ -68,12 +68,15 @@ def test_one_seed_gives_the_same_map_in_a_new_process_and_seeds_differ():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"rows": 0}, "rows must be a positive integer, got 0"),
-    ({"cols": 1.5}, "cols must be a positive integer, got 1.5"),
+    ({"rows": 0}, r"RoomGridSpec: rows = 0: must be an integer in \[1, 4096\]"),
+    ({"rows": 5000}, r"RoomGridSpec: rows = 5000: must be an integer in \[1, 4096\]"),
+    ({"rows": 4000, "cols": 4000}, "make a map of up to 576,048,001 cells: must be at most 16,777,216"),
+    ({"cols": 1.5}, r"RoomGridSpec: cols = 1.5: must be an integer in \[1, 4096\] \(got float\)"),
     ({"rows": 1, "cols": 1}, "at least 2 rooms"),
-    ({"min_size": 1}, "min_size must be an integer ≥ 2, got 1"),
-    ({"min_size": 4, "max_size": 3}, "max_size must be ≥ min_size"),
-    ({"extra_doors": 1.5}, r"extra_doors must be a probability in \[0, 1\], got 1.5"),
+    ({"min_size": 1}, r"RoomGridSpec: min_size = 1: must be an integer in \[2, 4096\]"),
+    ({"min_size": 4, "max_size": 3}, "RoomGridSpec: min_size = 4 and max_size = 3: must be min_size ≤ max_size"),
+    ({"extra_doors": 1.5}, r"RoomGridSpec: extra_doors = 1.5: must be a finite real number in \[0, 1\]"),
+    ({"extra_doors": float("nan")}, r"RoomGridSpec: extra_doors = nan: must be a finite real number in \[0, 1\]"),
 ])
 def test_bad_specs_raise_naming_the_parameter(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -81,11 +84,11 @@ def test_bad_specs_raise_naming_the_parameter(kwargs, match):
 
 
 def test_bad_seeds_and_counts_raise():
-    with pytest.raises(ValueError, match="seed must be a non-negative integer, got -1"):
+    with pytest.raises(ValueError, match=r"random_layout: seed = -1: must be an integer ≥ 0$"):
         random_layout(-1)
-    with pytest.raises(ValueError, match="seed must be a non-negative integer, got True"):
+    with pytest.raises(ValueError, match=r"random_layout: seed = True: must be an integer ≥ 0 \(got bool\)"):
         random_layout(True)
     with pytest.raises(TypeError, match="spec must be a RoomGridSpec, got dict"):
         random_layout(0, {"rows": 2})
-    with pytest.raises(ValueError, match="n must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match=r"random_layouts: n = 0: must be an integer in \[1, 1048576\]"):
         random_layouts(0)

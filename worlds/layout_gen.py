@@ -24,10 +24,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .layout import Layout
+from .validation import LIMITS, InvalidParameter, Pair, declare, declare_fields, integer, real
 
 __all__ = ["RoomGridSpec", "random_layout", "random_layouts"]
 
 
+@declare_fields(Pair("min_size", "max_size"), rows=integer(ge=1, le=4096), cols=integer(ge=1, le=4096),
+                min_size=integer(ge=2, le=4096), max_size=integer(ge=2, le=4096), extra_doors=real(ge=0, le=1))
 @dataclass(frozen=True)
 class RoomGridSpec:
     """Shape of a random room grid: ``rows × cols`` rooms of ``min_size … max_size`` cells a side,
@@ -40,21 +43,12 @@ class RoomGridSpec:
     extra_doors: float = 0.3
 
     def __post_init__(self):
-        for name in ("rows", "cols"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
-                raise ValueError(f"{name} must be a positive integer, got {value!r}")
         if self.rows * self.cols < 2:
-            raise ValueError(f"rows × cols must be at least 2 rooms, got {self.rows} × {self.cols}")
-        for name in ("min_size", "max_size"):
-            value = getattr(self, name)
-            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 2:
-                raise ValueError(f"{name} must be an integer ≥ 2, got {value!r}")
-        if self.max_size < self.min_size:
-            raise ValueError(f"max_size must be ≥ min_size, got {self.max_size} < {self.min_size}")
-        if not 0.0 <= float(self.extra_doors) <= 1.0:
-            raise ValueError(f"extra_doors must be a probability in [0, 1], got {self.extra_doors!r}")
-
+            raise InvalidParameter(f"RoomGridSpec: rows × cols = {self.rows} × {self.cols}: must be at least 2 rooms")
+        cells = (self.rows * (self.max_size + 1) + 1) * (self.cols * (self.max_size + 1) + 1)
+        if cells > LIMITS["layout_cells"]:
+            raise InvalidParameter(f"RoomGridSpec: rows = {self.rows}, cols = {self.cols} and max_size = {self.max_size} "
+                                   f"make a map of up to {cells:,} cells: must be at most {LIMITS['layout_cells']:,}")
 
 def _neighbours(room: int, rows: int, cols: int) -> list[int]:
     i, j = divmod(room, cols)
@@ -86,13 +80,12 @@ def _spanning_tree(rows: int, cols: int, rng: np.random.Generator) -> list[tuple
     return sorted(edges)
 
 
+@declare(seed=integer(ge=0))
 def random_layout(seed: int, spec: RoomGridSpec = RoomGridSpec()) -> Layout:
     """The random room grid of ``spec`` drawn by ``numpy.random.default_rng(seed)`` (module docstring)."""
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer, got {seed!r}")
     if not isinstance(spec, RoomGridSpec):
         raise TypeError(f"spec must be a RoomGridSpec, got {type(spec).__name__}")
-    rng = np.random.default_rng(int(seed))
+    rng = np.random.default_rng(seed)
     rows, cols = spec.rows, spec.cols
     hs = rng.integers(spec.min_size, spec.max_size + 1, size=rows)
     ws = rng.integers(spec.min_size, spec.max_size + 1, size=cols)
@@ -122,8 +115,7 @@ def random_layout(seed: int, spec: RoomGridSpec = RoomGridSpec()) -> Layout:
     return Layout.from_string("\n".join("".join(r) for r in grid))
 
 
+@declare(n=integer(ge=1, le=LIMITS["size"]), seed=integer(ge=0))
 def random_layouts(n: int, seed: int = 0, spec: RoomGridSpec = RoomGridSpec()) -> list[Layout]:
     """``n`` layouts, :func:`random_layout` of seeds ``seed, seed + 1, …``."""
-    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-        raise ValueError(f"n must be a positive integer, got {n!r}")
     return [random_layout(seed + i, spec) for i in range(n)]

@@ -45,8 +45,8 @@ import numpy as np
 from pydantic import Field, Strict, TypeAdapter, ValidationError
 
 __all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "choice", "optional", "flag", "Pair",
-           "declare", "check", "check_fields", "check_folder", "describe", "declarations", "limits_table", "LIMITS",
-           "max_workers"]
+           "declare", "declare_fields", "check", "check_fields", "check_folder", "describe", "declarations",
+           "limits_table", "LIMITS", "max_workers"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -223,6 +223,40 @@ def declare(*pairs: Pair, **specs: Any) -> Callable[[F], F]:
         checked.__declared__ = (specs, pairs)  # type: ignore[attr-defined]
         _DECLARED[f"{fn.__module__}.{fn.__qualname__}"] = (checked, specs, pairs)
         return checked  # type: ignore[return-value]
+
+    return decorate
+
+
+def declare_fields(*pairs: Pair, **specs: Any) -> Callable[[type], type]:
+    """A dataclass whose fields are checked by :func:`check_fields` (with ``specs`` and ``pairs``) when an
+    instance is made, before the class's own ``__post_init__`` runs; its declarations join the limits page.
+
+    Put it above ``@dataclass``.
+    """
+    def decorate(cls: type) -> type:
+        unknown = [n for n in list(specs) + [p.low for p in pairs] + [p.high for p in pairs]
+                   if n not in {f.name for f in dataclasses.fields(cls)}]
+        if unknown:
+            raise TypeError(f"declare_fields: {cls.__qualname__} has no field {unknown[0]!r}")
+        own = cls.__dict__.get("__post_init__")
+        if own is not None:
+            @functools.wraps(own)
+            def post_init(self: Any, *args: Any) -> None:
+                check_fields(self, *pairs, **specs)
+                own(self, *args)
+
+            cls.__post_init__ = post_init  # type: ignore[attr-defined]
+        else:
+            init = cls.__init__
+
+            @functools.wraps(init)
+            def checked_init(self: Any, *args: Any, **kwargs: Any) -> None:
+                init(self, *args, **kwargs)
+                check_fields(self, *pairs, **specs)
+
+            cls.__init__ = checked_init  # type: ignore[method-assign]
+        _DECLARED[f"{cls.__module__}.{cls.__qualname__}"] = (cls, specs, pairs)
+        return cls
 
     return decorate
 
