@@ -53,6 +53,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from worlds.validation import declare_fields
 from worlds.grid import GridWorld
 from worlds.grid_model import slip_thresholds
 
@@ -71,6 +72,7 @@ _M32 = np.uint64(0xFFFFFFFF)
 _SAFETY_EVERY = 1024
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class BatchedConfig:
     """Settings shared by every run of :func:`learn_runs`."""

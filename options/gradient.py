@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import declare_fields
 from .core import checkpoint
 from .core.saveable import embed, embedded
 from .models import OptionModels
@@ -108,6 +109,7 @@ def _softmax(h: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
     return e / e.sum()
 
 
+@declare_fields()
 @dataclass
 class OptionPGConfig:
     """Policy step ``alpha``, ``discount_weighting`` (the ``Γ_t`` factor) and the seed."""

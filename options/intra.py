@@ -58,6 +58,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
+from worlds.validation import declare_fields
 from .core import checkpoint
 from .learners import EpsilonGreedy, greedy
 from .models import OptionModels, smdp_value_iteration
@@ -270,6 +271,7 @@ class _IntraBase:
         return self
 
 
+@declare_fields()
 @dataclass
 class IntraOptionConfig:
     """Configuration of :class:`IntraOptionQLearning` (saved with its table)."""

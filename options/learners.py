@@ -31,6 +31,7 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import declare_fields
 from .core import checkpoint
 from .core.protocol import check_mask
 from .smdp import OptionLearner
@@ -113,6 +114,7 @@ def _allowed(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- learners
+@declare_fields()
 @dataclass
 class TabularConfig:
     """Configuration shared by the tabular learners."""
@@ -246,6 +248,7 @@ def _selection_from_config(cfg: dict):
 
 
 # ---------------------------------------------------------------- linear function approximation
+@declare_fields()
 @dataclass
 class LinearConfig:
     """Configuration of :class:`LinearQLearning` (the feature function itself is code, not config)."""

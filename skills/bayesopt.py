@@ -74,12 +74,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from worlds.validation import declare_fields
 from .optimizers import Optimizer
 
 WARPS = ("none", "log")
 NUS = (0.5, 1.5, 2.5)
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class BayesOptConfig:
     """Settings of :class:`BayesOpt` (see the module docstring for what each does)."""

@@ -58,6 +58,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
+from worlds.validation import declare_fields
 from options.core import checkpoint
 from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
 from options.core.rollout import PrimitiveLoop
@@ -71,6 +72,7 @@ __all__ = ["DDPG", "DDPGConfig", "ReplayBuffer", "soft_update"]
 NOISES = ("normal", "ou")
 
 
+@declare_fields()
 @dataclass
 class DDPGConfig:
     """DDPG's hyper-parameters (see the module docstring); a bad value raises ``ValueError`` naming it."""

@@ -45,6 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from worlds.validation import declare_fields
 from options.core.checks import check_count, check_positive
 
 from .base import Skill
@@ -219,6 +220,7 @@ def guiding_trajectory(dynamics: Callable, cost: QuadraticCost, x0: Any, u_min: 
     return GuidingTrajectory(Xa, Ua, np.array(V), np.array(K), cost.total(Xa, Ua), lo, hi, ref)
 
 
+@declare_fields()
 @dataclass
 class GPSConfig:
     """Settings of :func:`guided_policy_search` (see the module for each step)."""

@@ -65,6 +65,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from worlds.validation import declare_fields
 from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
 from options.core.rollout import PrimitiveLoop
 from options.core.transition import Transition
@@ -158,6 +159,7 @@ class _PolicyGradient(Learner):
         return learner
 
 
+@declare_fields()
 @dataclass
 class ReinforceConfig:
     """:class:`Reinforce`'s settings; the defaults are plain REINFORCE (one episode per update, fixed step)."""
@@ -294,6 +296,7 @@ class Reinforce(_PolicyGradient):
         return self
 
 
+@declare_fields()
 @dataclass
 class ActorCriticConfig:
     gamma: float = 0.99
@@ -336,6 +339,7 @@ class ActorCritic(_PolicyGradient):
         return self
 
 
+@declare_fields()
 @dataclass
 class PPOConfig:
     gamma: float = 0.99

@@ -55,6 +55,7 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import declare_fields
 from options.core.checks import check_count, check_positive
 
 
@@ -250,6 +251,7 @@ def box_qp(H: np.ndarray, g: np.ndarray, lower: np.ndarray, upper: np.ndarray, x
     return x, free
 
 
+@declare_fields()
 @dataclass
 class ILQRConfig:
     """Settings of :func:`ilqr` (regularisation schedule and step sizes of Tassa, Erez & Todorov 2012,
@@ -438,6 +440,7 @@ def ilqr(dynamics: Callable, cost: QuadraticCost, x0: Any, U0: Any, u_min: Any =
     return ILQRResult(X, U, K, J, costs, converged)
 
 
+@declare_fields()
 @dataclass
 class MPCConfig:
     """Receding-horizon settings of :class:`MPC`.

@@ -57,10 +57,11 @@ import torch
 from torch import nn
 from torch.func import functional_call, jacfwd
 
+from worlds.validation import LIMITS, check_fields, declare_fields, integer, real
 from options.core.protocol import Budget, Callback, Learner
 from options.core.rollout import PrimitiveLoop
 from options.core.transition import Transition
-from options.core.checks import check_count, check_gamma, check_positive
+from options.core.checks import check_gamma, check_positive
 from options.core.values import discounted_returns
 
 from .gradients import POLICIES
@@ -241,6 +242,8 @@ def enac_direction(policy: TorchPolicy, episodes: Sequence[Episode], gamma: floa
 
 
 # ---------------------------------------------------------------------- learners
+@declare_fields(gamma=real(gt=0, le=1), lr=real(gt=0), episodes_per_update=integer(ge=1, le=LIMITS["size"]),
+                ridge=real(ge=0))
 @dataclass
 class NaturalConfig:
     gamma: float = 0.99
@@ -249,6 +252,7 @@ class NaturalConfig:
     ridge: float = 1e-3
 
 
+@declare_fields()
 @dataclass
 class NaturalPGConfig(NaturalConfig):
     baseline: bool = True
@@ -262,10 +266,7 @@ class _NaturalLearner(Learner):
 
     def __init__(self, env: Any, policy: TorchPolicy, cfg: NaturalConfig, seed: int | None):
         self.policy = check_categorical(policy)
-        cfg.gamma = check_gamma(cfg.gamma)
-        cfg.lr = check_positive(cfg.lr, "lr")
-        cfg.episodes_per_update = check_count(cfg.episodes_per_update, "episodes_per_update", optional=False)
-        cfg.ridge = _check_ridge(cfg.ridge)
+        check_fields(cfg)  # again: a config's fields may have been set after it was made
         self._init_protocol(seed)
         self.env, self.cfg = env, cfg
         if seed is not None:

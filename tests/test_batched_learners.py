@@ -190,9 +190,9 @@ def test_bad_input_is_refused():
             BatchedConfig(alpha=alpha)
     with pytest.raises(ValueError, match=r"epsilon must lie in \[0, 1\], got 2"):
         BatchedConfig(epsilon=2)
-    with pytest.raises(ValueError, match="alpha must lie in .* got True"):
+    with pytest.raises(ValueError, match=r"BatchedConfig: alpha = True: must be a finite real number \(got bool\)"):
         BatchedConfig(alpha=True)
-    with pytest.raises(ValueError, match="initial must be a finite number, got nan"):
+    with pytest.raises(ValueError, match="BatchedConfig: initial = nan: must be a finite real number"):
         BatchedConfig(initial=float("nan"))
     with pytest.raises(ValueError, match="learner must be one of"):
         BatchedConfig(learner="dqn")

@@ -324,16 +324,16 @@ def test_bad_input_raises_naming_the_parameter():
         MPCConfig(horizon=5, min_horizon=6)
     with pytest.raises(ValueError, match=r"replan_every must be ≤ min_horizon \(3\) with a deadline, got 4"):
         MPCConfig(horizon=10, replan_every=4, deadline=True, min_horizon=3)
-    with pytest.raises(TypeError, match="warm_start must be a bool, got 1"):
+    with pytest.raises(TypeError, match=r"MPCConfig: warm_start = 1: must be a bool \(got int\)"):
         MPCConfig(warm_start=1)
     with pytest.raises(TypeError, match="initial_policy must be callable or None"):
         MPC(f, cost, initial_policy=3)
     for field, value, match in (("tol", 0, "tol must be a finite number > 0, got 0"),
-                                ("fd_eps", True, "fd_eps must be a finite number > 0, got True"),
-                                ("mu_max", np.inf, "mu_max must be a finite number > 0, got inf"),
+                                ("fd_eps", True, r"ILQRConfig: fd_eps = True: must be a finite real number \(got bool\)"),
+                                ("mu_max", np.inf, "ILQRConfig: mu_max = inf: must be a finite real number$"),
                                 ("mu_init", -1.0, "mu_init must be a finite number ≥ 0, got -1.0"),
                                 ("mu_factor", 1.0, "mu_factor must be a finite number > 1, got 1.0"),
-                                ("mu_factor", "2", "mu_factor must be a finite number > 0, got '2'")):
+                                ("mu_factor", "2", r"ILQRConfig: mu_factor = '2': must be a finite real number \(got str\)")):
         with pytest.raises(ValueError, match=match):
             ILQRConfig(**{field: value})
     with pytest.raises(TypeError, match="dynamics must be callable"):

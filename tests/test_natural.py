@@ -286,16 +286,19 @@ def test_save_load_round_trip_continues_identically(cls, tmp_path):
 
 
 # ---------------------------------------------------------------------- bad input
+CONFIG = r"Natural(PG)?Config: "
+
+
 @pytest.mark.parametrize("kwargs, error, match", [
-    ({"gamma": 0.0}, ValueError, "gamma must be a finite number in"),
-    ({"gamma": 1.5}, ValueError, "gamma must be a finite number in"),
-    ({"lr": 0.0}, ValueError, "lr must be a finite number > 0, got 0.0"),
-    ({"lr": float("nan")}, ValueError, "lr must be a finite number > 0, got nan"),
-    ({"lr": True}, ValueError, "lr must be a finite number > 0, got True"),
-    ({"episodes_per_update": 0}, ValueError, "episodes_per_update must be a positive integer, got 0"),
-    ({"episodes_per_update": 2.5}, ValueError, "episodes_per_update must be a positive integer, got 2.5"),
-    ({"ridge": -1.0}, ValueError, "ridge must be a finite number ≥ 0, got -1.0"),
-    ({"ridge": "big"}, ValueError, "ridge must be a finite number ≥ 0, got 'big'"),
+    ({"gamma": 0.0}, ValueError, CONFIG + r"gamma = 0.0: must be a finite real number in \(0, 1\]$"),
+    ({"gamma": 1.5}, ValueError, CONFIG + r"gamma = 1.5: must be a finite real number in \(0, 1\]$"),
+    ({"lr": 0.0}, ValueError, CONFIG + "lr = 0.0: must be a finite real number > 0$"),
+    ({"lr": float("nan")}, ValueError, CONFIG + "lr = nan: must be a finite real number > 0$"),
+    ({"lr": True}, TypeError, CONFIG + r"lr = True: must be a finite real number > 0 \(got bool\)"),
+    ({"episodes_per_update": 0}, ValueError, CONFIG + r"episodes_per_update = 0: must be an integer in \[1, 1048576\]"),
+    ({"episodes_per_update": 2.5}, TypeError, CONFIG + r"episodes_per_update = 2.5: must be an integer in .* \(got float\)"),
+    ({"ridge": -1.0}, ValueError, CONFIG + "ridge = -1.0: must be a finite real number ≥ 0$"),
+    ({"ridge": "big"}, TypeError, CONFIG + r"ridge = 'big': must be a finite real number ≥ 0 \(got str\)"),
 ])
 @pytest.mark.parametrize("cls", [NaturalPolicyGradient, EpisodicNAC])
 def test_bad_configuration_is_refused_naming_the_parameter(cls, kwargs, error, match):

@@ -238,11 +238,13 @@ def declare_fields(*pairs: Pair, **specs: Any) -> Callable[[type], type]:
                    if n not in {f.name for f in dataclasses.fields(cls)}]
         if unknown:
             raise TypeError(f"declare_fields: {cls.__qualname__} has no field {unknown[0]!r}")
+        inherited, inherited_pairs = getattr(cls, "__declared_fields__", ({}, ()))
+        cls.__declared_fields__ = ({**inherited, **specs}, (*inherited_pairs, *pairs))  # type: ignore[attr-defined]
         own = cls.__dict__.get("__post_init__")
         if own is not None:
             @functools.wraps(own)
             def post_init(self: Any, *args: Any) -> None:
-                check_fields(self, *pairs, **specs)
+                check_fields(self)
                 own(self, *args)
 
             cls.__post_init__ = post_init  # type: ignore[attr-defined]
@@ -252,10 +254,10 @@ def declare_fields(*pairs: Pair, **specs: Any) -> Callable[[type], type]:
             @functools.wraps(init)
             def checked_init(self: Any, *args: Any, **kwargs: Any) -> None:
                 init(self, *args, **kwargs)
-                check_fields(self, *pairs, **specs)
+                check_fields(self)
 
             cls.__init__ = checked_init  # type: ignore[method-assign]
-        _DECLARED[f"{cls.__module__}.{cls.__qualname__}"] = (cls, specs, pairs)
+        _DECLARED[f"{cls.__module__}.{cls.__qualname__}"] = (cls, *cls.__declared_fields__)  # type: ignore[attr-defined]
         return cls
 
     return decorate
@@ -312,13 +314,16 @@ def _is_name_tuple(annotation: Any) -> bool:
 def check_fields(config: Any, *pairs: Pair, **specs: Any) -> None:
     """Check a dataclass instance's fields in place (its ``__post_init__`` calls this).
 
-    A field named in ``specs`` is checked against its declaration; every other field whose
+    A field named in ``specs``, or declared by :func:`declare_fields` on the class, is checked
+    against its declaration; every other field whose
     annotation is ``int``, ``float``, ``bool`` or a ``Literal`` (or one of them ``| None``) is
     checked against the declaration the annotation implies, so a bool is never taken for a
     number, nor a string for either.  A tuple of names (``tuple[str, ...]`` or of a
     ``Literal``) may not repeat a name.  ``pairs`` are orderings among fields.
     """
     owner = type(config).__name__
+    declared, declared_pairs = getattr(type(config), "__declared_fields__", ({}, ()))
+    specs, pairs = {**declared, **specs}, (*declared_pairs, *pairs)
     try:
         hints = get_type_hints(type(config), include_extras=True)
     except (NameError, TypeError):  # an annotation this module cannot resolve: only the declared fields

@@ -46,6 +46,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from . import checkpoint
+from worlds.validation import declare_fields
 from .checks import check_positive
 from .saveable import Checkpointable
 from .representations import Linear, ObservationError, Representation, Tabular, representation_from
@@ -200,6 +201,7 @@ def load_estimator(path: str | os.PathLike, features: Callable[[Any], np.ndarray
     return cls._from_checkpoint(path, meta, arrays, features=features)
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class MonteCarloConfig:
     """``first_visit``; ``alpha`` (None: 1/n sample averages, tabular only); ``bootstrap_truncated``."""
@@ -312,6 +314,7 @@ class MonteCarlo(Estimator):
             self.counts[...] = checkpoint.table(arrays, "counts", self.counts.shape, kinds="fiu")
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class TD0Config:
     """Step size ``alpha``."""
@@ -339,6 +342,7 @@ class TD0(Estimator):
         rep.add(code, self.config.alpha * (target - rep.value_of(code)))
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class NStepTDConfig:
     """Number of transitions ``n`` per return and step size ``alpha``."""
@@ -399,6 +403,7 @@ class NStepTD(Estimator):
         rep.add(code, self.config.alpha * (g - rep.value_of(code)))
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class TDLambdaConfig:
     """``lam`` in [0, 1], step size ``alpha``, ``traces`` ("accumulating" | "replacing"), ``online``."""

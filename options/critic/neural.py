@@ -46,12 +46,14 @@ from ..core import checkpoint
 from ..core.protocol import (Budget, Callback, Learner, check_mask, episode_stats, load_optimizer_state,
                              optimizer_state)
 from ..core.transition import Transition
+from worlds.validation import declare_fields
 from .checks import check_option, check_shared
 from .theory import boltzmann
 
 __all__ = ["TorchOptionCriticConfig", "TorchOptionCritic"]
 
 
+@declare_fields()
 @dataclass
 class TorchOptionCriticConfig:
     """Hyper-parameters of :class:`TorchOptionCritic` (``λ_H`` = ``entropy_reg``, ``ξ`` = ``termination_reg``,

@@ -60,6 +60,7 @@ import numpy as np
 from ..core import checkpoint
 from ..core.protocol import Budget, Callback, Learner, episode_stats
 from ..core.protocol import check_mask
+from worlds.validation import declare_fields
 from .checks import check_option, check_shared
 from .theory import boltzmann, sigmoid, start_distribution
 
@@ -69,6 +70,7 @@ _TABLES = ("q_u", "q_omega", "theta", "vartheta")
 _BLOCK = 1 << 16
 
 
+@declare_fields()
 @dataclass
 class OptionCriticConfig:
     """Hyper-parameters of :class:`TabularOptionCritic`.

@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from worlds.validation import declare_fields
 from options.core.checks import check_count, check_positive
 from skills.dynamics import GPModel, TransitionBuffer
 from skills.lqr import ILQRConfig, QuadraticCost, ilqr
@@ -74,6 +75,7 @@ class FeedbackPlan:
         return torch.clamp(u, -1.0, 1.0)
 
 
+@declare_fields()
 @dataclass
 class SwingUpConfig:
     """Settings of :func:`swingup_trials`."""

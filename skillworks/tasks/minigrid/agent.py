@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm import tqdm
 
+from worlds.validation import declare_fields
 from options.core.checks import check_count
 from options.env import OptionsEnv
 from options.learners import QLearning
@@ -43,6 +44,7 @@ VALIDATION_SEEDS = 1_000_000_000
 """First reset seed of the validation checks; every training reset seed lies below it."""
 
 
+@declare_fields()
 @dataclass
 class AgentConfig:
     """Settings of :func:`train_agent`.

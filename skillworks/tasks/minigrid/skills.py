@@ -37,6 +37,7 @@ from tqdm import tqdm
 
 from minigrid.core.actions import Actions
 from minigrid.core.constants import DIR_TO_VEC
+from worlds.validation import declare_fields
 from options.core.transition import Transition
 from options.learners import QLearning
 
@@ -48,6 +49,7 @@ MODES = ("reach", "face")
 ACTIONS = (int(Actions.left), int(Actions.right), int(Actions.forward))
 
 
+@declare_fields()
 @dataclass
 class NavigationConfig:
     """Settings of the navigation skill and of its training.

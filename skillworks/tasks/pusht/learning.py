@@ -28,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import declare_fields
 from options.core.checks import check_count, check_natural
 from options.smdp import run_decisions
 
@@ -46,6 +47,7 @@ GIVEN_AND_LEARNED = {"contact geometry": "given (polygons)", "walk around the bl
 """Each part of the PushT agent and whether it was learned or given."""
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class PushTConfig:
     """One training run: the block, the learning budget in env steps, the held-out evaluation."""

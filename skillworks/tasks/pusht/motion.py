@@ -30,6 +30,7 @@ from typing import Any
 import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
+from worlds.validation import declare_fields
 from options.core.checks import check_count, check_positive
 
 from .world import BlockShape, to_block, to_world
@@ -49,6 +50,7 @@ class Push:
     depth: float
 
 
+@declare_fields()
 @dataclass(frozen=True)
 class MotionConfig:
     """The controllers' settings (pixels and env steps)."""
