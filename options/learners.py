@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from worlds.validation import declare_fields
+from worlds.validation import LIMITS, check_table, declare_fields, integer, optional, real
 from .core import checkpoint
 from .core.protocol import check_mask
 from .smdp import OptionLearner
@@ -114,7 +114,8 @@ def _allowed(q: np.ndarray, mask: np.ndarray | None) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- learners
-@declare_fields()
+@declare_fields(n_states=integer(ge=1, le=LIMITS["table"]), n_actions=integer(ge=1, le=LIMITS["size"]),
+                alpha=real(gt=0), epsilon=real(ge=0, le=1), seed=optional(integer(ge=0)))
 @dataclass
 class TabularConfig:
     """Configuration shared by the tabular learners."""
@@ -135,14 +136,11 @@ class _TabularQ(OptionLearner):
 
     def __init__(self, n_states: int, n_actions: int, alpha: float = 0.125, epsilon: float = 0.1,
                  initial: float = 0.0, seed: int | None = None, selection: EpsilonGreedy | Softmax | None = None):
-        if n_states < 1 or n_actions < 1:
-            raise ValueError(f"need n_states ≥ 1 and n_actions ≥ 1, got {n_states}, {n_actions}")
-        if not alpha > 0:
-            raise ValueError(f"alpha must be positive, got {alpha}")
-        self._init_protocol(seed)
-        self.config = TabularConfig(int(n_states), int(n_actions), float(alpha), float(epsilon), float(initial), seed)
-        self.alpha = float(alpha)
-        self.q = np.full((n_states, n_actions), float(initial))
+        self.config = cfg = TabularConfig(n_states, n_actions, alpha, epsilon, initial, seed)  # checks them
+        check_table(cfg.n_states, cfg.n_actions, type(self).__name__)
+        self._init_protocol(cfg.seed)
+        self.alpha = cfg.alpha
+        self.q = np.full((cfg.n_states, cfg.n_actions), cfg.initial)
         self.selection = selection if selection is not None else EpsilonGreedy(epsilon)
 
     @property
@@ -248,7 +246,8 @@ def _selection_from_config(cfg: dict):
 
 
 # ---------------------------------------------------------------- linear function approximation
-@declare_fields()
+@declare_fields(n_features=integer(ge=1, le=LIMITS["table"]), n_actions=integer(ge=1, le=LIMITS["size"]),
+                alpha=real(gt=0), epsilon=real(ge=0, le=1), seed=optional(integer(ge=0)))
 @dataclass
 class LinearConfig:
     """Configuration of :class:`LinearQLearning` (the feature function itself is code, not config)."""
@@ -282,18 +281,12 @@ class LinearQLearning(_TabularQ):
                  seed: int | None = None, selection: EpsilonGreedy | Softmax | None = None):
         if not callable(features):
             raise TypeError(f"features must be callable obs -> float[n_features], got {type(features).__name__}")
-        if n_features < 1 or n_actions < 1:
-            raise ValueError(f"need n_features ≥ 1 and n_actions ≥ 1, got {n_features}, {n_actions}")
-        if not alpha > 0:
-            raise ValueError(f"alpha must be positive, got {alpha}")
-        self._init_protocol(seed)
-        self.config = LinearConfig(int(n_features), int(n_actions), float(alpha), float(epsilon), float(initial),
-                                   bool(normalize), seed)
+        self.config = cfg = LinearConfig(n_features, n_actions, alpha, epsilon, initial, normalize, seed)  # checks them
+        check_table(cfg.n_features, cfg.n_actions, type(self).__name__)
+        self._init_protocol(cfg.seed)
         self.features = features
-        self.alpha = float(alpha)
-        self.normalize = bool(normalize)
-        self.weights = np.zeros((int(n_features), int(n_actions)))
-        self.initial = float(initial)
+        self.alpha, self.normalize, self.initial = cfg.alpha, cfg.normalize, cfg.initial
+        self.weights = np.zeros((cfg.n_features, cfg.n_actions))
         self.selection = selection if selection is not None else EpsilonGreedy(epsilon)
 
     @property

@@ -63,9 +63,10 @@ the 4 s of the benchmark.
 ## Arguments
 
 ``gymnasium.make("worlds/CartPoleSwingUp-v0", pole_length=0.6, cart_mass=0.5, pole_mass=0.5,
-friction=0.1, max_steps=40, substeps=50, init_std=0.1, render_mode=None)``: the lengths and
-masses finite reals > 0, ``friction`` and ``init_std`` finite reals ≥ 0, ``max_steps`` and
-``substeps`` integers ≥ 1; anything else raises ``ValueError`` naming the parameter.
+friction=0.1, max_steps=40, substeps=50, init_std=0.1, render_mode=None)``: ``pole_length``
+in (0, 100] m, the masses in (0, 10⁴] kg, ``friction`` in [0, 10⁴] N·s/m, ``init_std`` in [0, 10],
+``max_steps`` from 1 to 2³⁰, ``substeps`` from 1 to 1,000; anything else raises ``ValueError``
+naming the parameter (the upper bounds keep the integration finite).
 ``render_mode="rgb_array"`` draws a 256×256 frame, ``"human"`` shows it in a pygame window.
 ``info`` holds the applied ``force`` (N) and the tip ``distance`` d (m).
 
@@ -154,9 +155,10 @@ class CartPoleSwingUpEnv(FrameRendering, gym.Env):
     metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 10}
     window_title = "Skillworks cart-pole swing-up"
 
-    @declare(pole_length=real(gt=0), cart_mass=real(gt=0), pole_mass=real(gt=0), friction=real(ge=0),
-             max_steps=integer(ge=1, le=LIMITS["horizon"]), substeps=integer(ge=1, le=LIMITS["substeps"]),
-             init_std=real(ge=0), render_mode=optional(choice("rgb_array", "human")))
+    @declare(pole_length=real(gt=0, le=100), cart_mass=real(gt=0, le=1e4), pole_mass=real(gt=0, le=1e4),
+             friction=real(ge=0, le=1e4), max_steps=integer(ge=1, le=LIMITS["horizon"]),
+             substeps=integer(ge=1, le=LIMITS["substeps"]), init_std=real(ge=0, le=10),
+             render_mode=optional(choice("rgb_array", "human")))
     def __init__(self, pole_length: float = POLE_LENGTH, cart_mass: float = CART_MASS, pole_mass: float = POLE_MASS,
                  friction: float = FRICTION, max_steps: int = MAX_STEPS, substeps: int = 50,
                  init_std: float = INIT_STD, render_mode: str | None = None):

@@ -123,7 +123,7 @@ import numpy as np
 
 from .kitchen import KITCHEN, TARGETS, KitchenEnv
 from .layout import Cell
-from .validation import declare, flag
+from .validation import declare, declare_fields, flag, integer
 
 __all__ = ["REGIONS", "SHELF", "DOORWAY", "BLOCKER_CELL", "DISHES", "DIFFICULTIES", "PER_REGION", "HARD_TASKS",
            "KitchenTask", "make_task", "draw_targets", "target_draws", "order_probability", "KitchenOrderEnv"]
@@ -145,14 +145,11 @@ HARD_TASKS: tuple[tuple[int, int, int], ...] = ((4, 2, 101), (5, 1, 102), (5, 2,
 """``(n_dishes, difficulty, task_seed)`` of the hard tasks (module docstring)."""
 
 
-def _check_int(name: str, value: Any, low: int, high: int | None = None) -> int:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or value < low or (
-            high is not None and value > high):
-        span = f"in [{low}, {high}]" if high is not None else f"≥ {low}"
-        raise ValueError(f"{name} must be an integer {span}, got {value!r}")
-    return int(value)
+DISH_COUNT = integer(ge=DISHES[0], le=DISHES[1])
+DIFFICULTY = integer(ge=DIFFICULTIES[0], le=DIFFICULTIES[-1])
 
 
+@declare_fields(n_dishes=DISH_COUNT, difficulty=DIFFICULTY)
 @dataclass(frozen=True)
 class KitchenTask:
     """One task of the family: its dishes' ranks (0 = largest) and which rules hold."""
@@ -190,13 +187,11 @@ class KitchenTask:
         return None
 
 
+@declare(n_dishes=DISH_COUNT, difficulty=DIFFICULTY, seed=integer(ge=0))
 def make_task(n_dishes: int, difficulty: int, seed: int) -> KitchenTask:
     """The task of ``seed``: ranks ``rank = permutation(n_dishes)`` drawn by ``numpy.random.default_rng(seed)``."""
-    n = _check_int("n_dishes", n_dishes, *DISHES)
-    d = _check_int("difficulty", difficulty, DIFFICULTIES[0], DIFFICULTIES[-1])
-    s = _check_int("task_seed", seed, 0)
-    rank = np.random.default_rng(s).permutation(n)
-    return KitchenTask(n, d, tuple(int(r) for r in rank))
+    rank = np.random.default_rng(seed).permutation(n_dishes)
+    return KitchenTask(n_dishes, difficulty, tuple(int(r) for r in rank))
 
 
 def draw_targets(n_dishes: int, rng: np.random.Generator) -> tuple[int, ...]:
@@ -205,11 +200,12 @@ def draw_targets(n_dishes: int, rng: np.random.Generator) -> tuple[int, ...]:
     return tuple(int(t) for t in rng.permutation(slots)[:n_dishes])
 
 
+@declare(n_dishes=integer(ge=1, le=PER_REGION * len(REGIONS)))  # checked before the cache is asked (True == 1)
 @lru_cache(maxsize=8)
 def target_draws(n_dishes: int) -> dict[tuple[int, ...], float]:
     """The distribution of :func:`draw_targets`: probability of every target tuple, by enumeration of the
     ordered picks of ``n_dishes`` of the :data:`PER_REGION` slots per region."""
-    n = _check_int("n_dishes", n_dishes, 1, PER_REGION * len(REGIONS))
+    n = n_dishes
     slots = np.repeat(np.arange(len(REGIONS)), PER_REGION)
     draws: dict[tuple[int, ...], float] = {}
     picks = list(itertools.permutations(range(len(slots)), n))
@@ -246,12 +242,12 @@ def order_probability(n_dishes: int, difficulty: int) -> float:
 class KitchenOrderEnv(KitchenEnv):
     """The kitchen with stacking, blocking and nesting rules and per-episode targets (module docstring)."""
 
-    @declare(gripper=flag())
+    @declare(n_dishes=DISH_COUNT, difficulty=DIFFICULTY, task_seed=integer(ge=0), gripper=flag())
     def __init__(self, n_dishes: int = 4, difficulty: int = 1, task_seed: int = 0, gripper: bool = True,
                  max_episode_steps: int | None = None, render_mode: str | None = None, render_size: int = 256,
                  reward: str = "sparse"):
         self.task = make_task(n_dishes, difficulty, task_seed)
-        self.task_seed = int(task_seed)
+        self.task_seed = task_seed
         steps = 150 * self.task.n_dishes if max_episode_steps is None else max_episode_steps
         self._kitchen = {"layout": KITCHEN, "n_blocks": self.task.n_dishes, "gripper": gripper,
                          "max_episode_steps": steps, "render_mode": render_mode, "render_size": render_size,

@@ -45,8 +45,8 @@ import numpy as np
 from pydantic import Field, Strict, TypeAdapter, ValidationError
 
 __all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "choice", "optional", "flag", "Pair",
-           "declare", "declare_fields", "check", "check_fields", "check_folder", "describe", "declarations",
-           "limits_table", "LIMITS", "max_workers"]
+           "declare", "declare_fields", "check", "check_fields", "field_specs", "check_folder", "describe", "declarations",
+           "limits_table", "LIMITS", "check_table", "max_workers"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -57,10 +57,19 @@ LIMITS: dict[str, int] = {
     "bootstrap_reps": 1_000_000,
     "horizon": 1 << 30,
     "size": 1 << 20,
+    "table": 1 << 27,
 }
 """The documented upper bound of each kind of size-like parameter, checked before any allocation:
 physics substeps per step; environments of a batched world; free cells of a layout (4096 × 4096);
-bootstrap repetitions; an episode's step limit; any other size (hidden units, basis functions)."""
+bootstrap repetitions; an episode's step limit; any other size (hidden units, basis functions); the entries of
+a table of values (rows × columns: 1 GiB of float64)."""
+
+
+def check_table(rows: int, columns: int, owner: str = "") -> None:
+    """Refuse a ``rows × columns`` table of values above ``LIMITS["table"]`` entries, before it is allocated."""
+    if rows * columns > LIMITS["table"]:
+        raise InvalidParameter(f"{owner + ': ' if owner else ''}a table of {rows:,} × {columns:,} = {rows * columns:,} "
+                               f"entries: must be at most {LIMITS['table']:,}")
 
 
 class InvalidParameter(ValueError):
@@ -205,8 +214,9 @@ def declare(*pairs: Pair, **specs: Any) -> Callable[[F], F]:
                    if n not in signature.parameters]
         if unknown:
             raise TypeError(f"declare: {fn.__qualname__} has no parameter {unknown[0]!r}")
-        owner = fn.__qualname__.removesuffix(".__init__")
-        if "." not in fn.__qualname__:  # a function: named with its module, as in checkpoint.load
+        qualname = fn.__qualname__.split("<locals>.")[-1]
+        owner = qualname.removesuffix(".__init__")
+        if "." not in qualname:  # a function: named with its module, as in checkpoint.load
             owner = f"{fn.__module__.rsplit('.', 1)[-1]}.{owner}"
 
         @functools.wraps(fn)
@@ -268,18 +278,23 @@ def declarations() -> dict[str, tuple[dict[str, Any], tuple[Pair, ...]]]:
     return {key: (specs, pairs) for key, (_, specs, pairs) in _DECLARED.items()}
 
 
-def limits_table(modules: tuple[str, ...] | None = None) -> str:
+def limits_table(modules: tuple[str, ...] = ("worlds.", "options.", "skills.", "skillworks.")) -> str:
     """The declared parameters as a Markdown table (owner, parameter, what is allowed), sorted by owner.
 
-    ``modules`` keeps the declarations of modules whose name starts with one of them.  The limits
+    ``modules`` keeps the declarations of modules whose name starts with one of them (the library's four
+    packages by default).  The limits
     page of the docs holds this table, and a test regenerates it.
     """
     rows = ["| where | parameter | allowed |", "|---|---|---|"]
     for key in sorted(_DECLARED):
         _, specs, pairs = _DECLARED[key]
-        if modules is not None and not key.startswith(modules):
+        if not key.startswith(modules):
             continue
         owner = key.removesuffix(".__init__")
+        target = _DECLARED[key][0]
+        if isinstance(target, type):
+            specs, names, pairs = field_specs(target)
+            rows += [f"| `{owner}` | `{name}` | names, each at most once |" for name in sorted(names)]
         for name, spec in specs.items():
             rows.append(f"| `{owner}` | `{name}` | {describe(spec)} |")
         for pair in pairs:
@@ -322,18 +337,14 @@ def check_fields(config: Any, *pairs: Pair, **specs: Any) -> None:
     ``Literal``) may not repeat a name.  ``pairs`` are orderings among fields.
     """
     owner = type(config).__name__
-    declared, declared_pairs = getattr(type(config), "__declared_fields__", ({}, ()))
+    declared, names, declared_pairs = field_specs(type(config))
     specs, pairs = {**declared, **specs}, (*declared_pairs, *pairs)
-    try:
-        hints = get_type_hints(type(config), include_extras=True)
-    except (NameError, TypeError):  # an annotation this module cannot resolve: only the declared fields
-        hints = {}
     for field in dataclasses.fields(config):
-        spec = specs.get(field.name, _field_spec(hints.get(field.name)))
+        spec = specs.get(field.name)
         value = getattr(config, field.name)
         if spec is not None:
             object.__setattr__(config, field.name, check(value, spec, field.name, owner))
-        elif _is_name_tuple(hints.get(field.name)) and isinstance(value, (tuple, list)):
+        elif field.name in names and isinstance(value, (tuple, list)):
             seen = set()
             for item in value:
                 if item in seen:
@@ -343,6 +354,24 @@ def check_fields(config: Any, *pairs: Pair, **specs: Any) -> None:
     values = {f.name: getattr(config, f.name) for f in dataclasses.fields(config)}
     for pair in pairs:
         pair.check(owner, values)
+
+
+@functools.cache
+def field_specs(cls: type) -> tuple[dict[str, Any], frozenset[str], tuple[Pair, ...]]:
+    """A dataclass's field declarations: those of :func:`declare_fields`, else the ones its annotations imply;
+    the fields that are tuples of names; and its declared pairs.  Worked out once per class."""
+    declared, pairs = getattr(cls, "__declared_fields__", ({}, ()))
+    try:
+        hints = get_type_hints(cls, include_extras=True)
+    except (NameError, TypeError):  # an annotation this module cannot resolve: only the declared fields
+        hints = {}
+    specs: dict[str, Any] = {}
+    for field in dataclasses.fields(cls):
+        spec = declared.get(field.name, _field_spec(hints.get(field.name)))
+        if spec is not None:
+            specs[field.name] = spec
+    names = frozenset(f.name for f in dataclasses.fields(cls) if f.name not in specs and _is_name_tuple(hints.get(f.name)))
+    return specs, names, tuple(pairs)
 
 
 def check_folder(value: Any, name: str, owner: str = "", *, exists: bool) -> Path:

@@ -1,0 +1,283 @@
+"""Declared parameters (``worlds.validation``): the words, the refusals, the limits page, and a walk over every declaration.
+
+The walk imports every module of the four packages, so that every declaration is registered, and
+feeds each declared parameter wrong types, NaN, ±inf, negatives, zeros and huge sizes.  Each input
+is either refused, with a ``ValueError`` or ``TypeError`` naming the parameter, exactly when its
+declaration refuses it, or accepted and the object works (a world resets and steps).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import math
+import pkgutil
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from worlds.validation import (InvalidParameter, Pair, ParameterTypeError, check, check_folder, choice,
+                               declarations, declare, describe, field_specs, flag, integer, limits_table, optional,
+                               real)
+
+ROOT = Path(__file__).resolve().parents[1]
+PACKAGES = ("worlds", "options", "skills", "skillworks")
+
+
+def _import_everything() -> None:
+    for name in PACKAGES:
+        package = importlib.import_module(name)
+        for info in pkgutil.walk_packages(package.__path__, f"{name}."):
+            if not info.name.endswith("__main__"):
+                importlib.import_module(info.name)
+
+
+_import_everything()
+DECLARED = declarations()
+
+
+# --------------------------------------------------------------------------- the words and the refusals
+@pytest.mark.parametrize("spec, words", [
+    (real(), "a finite real number"),
+    (real(ge=0, lt=1), "a finite real number in [0, 1)"),
+    (real(gt=0, le=1), "a finite real number in (0, 1]"),
+    (real(gt=0), "a finite real number > 0"),
+    (real(le=2.5), "a finite real number ≤ 2.5"),
+    (integer(ge=1), "an integer ≥ 1"),
+    (integer(ge=1, le=1 << 20), "an integer in [1, 1048576]"),
+    (optional(integer(ge=1)), "an integer ≥ 1 or None"),
+    (choice("velocity", "force"), "one of 'velocity', 'force'"),
+    (optional(choice("rgb_array")), "one of 'rgb_array' or None"),
+    (flag(), "a bool"),
+])
+def test_describe_gives_the_declared_range_in_words(spec, words):
+    assert describe(spec) == words
+
+
+def test_numpy_scalars_are_the_numbers_they_hold_and_numpy_bools_are_not_numbers():
+    value = check(np.int64(3), integer(ge=1), "n")
+    assert value == 3 and type(value) is int
+    value = check(np.float32(0.25), real(), "x")
+    assert value == 0.25 and type(value) is float
+    assert check(2, real(), "x") == 2.0 and type(check(2, real(), "x")) is float
+    assert check(np.bool_(True), flag(), "b") is True
+    with pytest.raises(ParameterTypeError, match=r"^n = True: must be an integer ≥ 1 \(got bool\)$"):
+        check(np.bool_(True), integer(ge=1), "n")
+
+
+@pytest.mark.parametrize("value, error, message", [
+    ("0.5", ParameterTypeError, "W: p = '0.5': must be a finite real number in [0, 1) (got str)"),
+    (True, ParameterTypeError, "W: p = True: must be a finite real number in [0, 1) (got bool)"),
+    (None, ParameterTypeError, "W: p = None: must be a finite real number in [0, 1) (got NoneType)"),
+    (float("nan"), InvalidParameter, "W: p = nan: must be a finite real number in [0, 1)"),
+    (float("inf"), InvalidParameter, "W: p = inf: must be a finite real number in [0, 1)"),
+    (1.0, InvalidParameter, "W: p = 1.0: must be a finite real number in [0, 1)"),
+    (-0.5, InvalidParameter, "W: p = -0.5: must be a finite real number in [0, 1)"),
+])
+def test_a_refusal_names_owner_parameter_value_and_range(value, error, message):
+    with pytest.raises(error) as e:
+        check(value, real(ge=0, lt=1), "p", "W")
+    assert str(e.value) == message
+    assert isinstance(e.value, ValueError)                    # the library's one rule: a bad setting is a ValueError
+    assert isinstance(e.value, TypeError) is (error is ParameterTypeError)
+
+
+def test_declare_checks_defaults_too_passes_checked_values_and_refuses_a_declaration_of_no_parameter():
+    @declare(Pair("low", "high"), x=real(gt=0), low=integer(), high=integer())
+    def f(x=1, low=0, high=5):
+        return x, low, high
+
+    assert f() == (1.0, 0, 5) and type(f()[0]) is float
+    with pytest.raises(InvalidParameter, match=r"^test_validation.f: low = 6 and high = 5: must be low ≤ high$"):
+        f(low=6)
+    with pytest.raises(TypeError, match=r"declare: .*<lambda> has no parameter 'y'"):
+        declare(y=real())(lambda x: x)
+
+
+def test_a_folder_is_refused_when_empty_a_file_or_under_a_file(tmp_path):
+    (tmp_path / "file").write_text("x")
+    assert check_folder(tmp_path / "new" / "run", "out", exists=False) == tmp_path / "new" / "run"
+    for path, message in (("", "out is empty"), ("  ", "out is empty"), (tmp_path / "file", "is a file, not a folder"),
+                          (tmp_path / "file" / "run", "is a file, not a folder")):
+        with pytest.raises(InvalidParameter, match=message):
+            check_folder(path, "out", exists=False)
+    with pytest.raises(InvalidParameter, match="no such folder"):
+        check_folder(tmp_path / "missing", "skills_from", exists=True)
+    with pytest.raises(ParameterTypeError, match="must be a folder's path"):
+        check_folder(3, "out", exists=False)
+
+
+# --------------------------------------------------------------------------- the examples that were accepted before
+def test_the_inputs_that_were_silently_accepted_are_refused(tmp_path):
+    from options.core import checkpoint
+    from worlds.grid import GridWorld
+    from worlds.layout_gen import RoomGridSpec
+
+    with pytest.raises(TypeError, match=r"GridWorld: slip = '0.5': must be a finite real number in \[0, 1\)"):
+        GridWorld(slip="0.5")
+    with pytest.raises(TypeError, match=r"GridWorld: goal_reward = True: must be a finite real number \(got bool\)"):
+        GridWorld(goal_reward=True)
+    path = checkpoint.save(tmp_path / "c", "test", 1, {"a": 1}, {"x": np.zeros(3)})
+    assert checkpoint.load(path)[0]["config"]["a"] == 1                     # the file loads ...
+    with pytest.raises(ValueError, match="max_ratio = nan: must be a finite real number ≥ 1"):
+        checkpoint.load(path, max_ratio=float("nan"))             # ... but NaN would have turned a check off
+    with pytest.raises(ValueError, match="checkpoint.limits: max_ratio = nan"), checkpoint.limits(max_ratio=math.nan):
+        pass
+    with pytest.raises(ValueError, match="min_size = 5 and max_size = 3: must be min_size ≤ max_size"):
+        RoomGridSpec(min_size=5, max_size=3)
+
+
+@pytest.mark.parametrize("build, message", [
+    ("BatchedGridWorld(n_envs=10**12)", r"n_envs = 1000000000000: must be an integer in \[1, 1048576\]"),
+    ("FourRoomsEnv(substeps=10**9)", r"substeps = 1000000000: must be an integer in \[1, 1000\]"),
+    ("RoomGridSpec(rows=4096, cols=4096)", "cells: must be at most 16,777,216"),
+    ("stats.interval(np.ones((5, 2)), reps=10**9)", r"reps = 1000000000: must be an integer in \[1, 1000000\]"),
+    ("stats.interval(np.ones((10**4, 10**3)), reps=10**5)", "resampled values: must be at most"),
+    ("QLearning(n_states=10**8, n_actions=8)", "a table of 100,000,000 × 8 = 800,000,000 entries"),
+])
+def test_huge_sizes_are_refused_before_anything_is_allocated(build, message):
+    from options.learners import QLearning  # noqa: F401  (named in the parametrisation)
+    from skillworks import stats  # noqa: F401
+    from worlds.batched_grid import BatchedGridWorld  # noqa: F401
+    from worlds.four_rooms import FourRoomsEnv  # noqa: F401
+    from worlds.layout_gen import RoomGridSpec  # noqa: F401
+
+    with pytest.raises(InvalidParameter, match=message):
+        eval(build)
+
+
+# --------------------------------------------------------------------------- the limits page
+BEGIN, END = "<!-- declared parameters: begin -->", "<!-- declared parameters: end -->"
+
+
+def test_the_limits_page_holds_the_declarations_table():
+    """docs/limits.md's table is :func:`limits_table` (regenerate it with ``python docs/make_limits.py``)."""
+    page = (ROOT / "docs" / "limits.md").read_text(encoding="utf-8")
+    assert BEGIN in page and END in page
+    table = page.split(BEGIN, 1)[1].split(END, 1)[0].strip()
+    assert table == limits_table().strip(), "run python docs/make_limits.py"
+
+
+# --------------------------------------------------------------------------- every declaration, walked
+def _minimal_arguments(tmp: Path) -> dict[str, dict]:
+    """What each declared callable needs besides the parameter under test (everything else is a default)."""
+    from options.core import checkpoint
+    from worlds.grid import GridWorld
+
+    grid = GridWorld()
+    scores = np.arange(6.0).reshape(3, 2)
+    return {
+        "worlds.batched_grid.BatchedGridWorld.__init__": {"n_envs": 2},
+        "worlds.grid_model.outcome_table": {"next_state": grid.next_state, "terminal": grid.terminal,
+                                            "slip": 0.1, "dynamics": "sutton1999"},
+        "worlds.layout_gen.random_layout": {"seed": 0},
+        "worlds.kitchen_tasks.KitchenTask": {"n_dishes": 3, "difficulty": 0, "rank": (2, 0, 1)},
+        "worlds.kitchen_tasks.make_task": {"n_dishes": 3, "difficulty": 0, "seed": 0},
+        "worlds.layout_gen.random_layouts": {"n": 1},
+        "options.core.checkpoint.load": {"path": checkpoint.save(tmp / "c", "t", 1, {})},
+        "skillworks.stats.interval": {"scores": scores, "reps": 20},
+        "skillworks.stats.intervals": {"score_dict": {"a": scores}, "reps": 20},
+        "skillworks.stats.improvement_interval": {"x": scores, "y": scores, "reps": 20},
+        "skillworks.stats.profile_band": {"scores": scores, "taus": [0.5, 1.0], "reps": 20},
+        "skillworks.stats.curve_band": {"curves": np.arange(12.0).reshape(3, 4), "reps": 20},
+    }
+
+
+def _owner(key: str):
+    parts = key.removesuffix(".__init__").split(".")
+    for i in range(len(parts) - 1, 0, -1):
+        try:
+            obj = importlib.import_module(".".join(parts[:i]))
+        except ModuleNotFoundError:
+            continue
+        for attr in parts[i:]:
+            obj = getattr(obj, attr)
+        return obj
+    raise LookupError(key)
+
+
+def _parameters(key: str, target) -> dict:
+    if isinstance(target, type) and dataclasses.is_dataclass(target):
+        return field_specs(target)[0]
+    return DECLARED[key][0]
+
+
+def _required_fields(target) -> dict:
+    """A dataclass's fields without defaults, filled with small valid values of their declared kind."""
+    out = {}
+    specs = field_specs(target)[0]
+    for f in dataclasses.fields(target):
+        if f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            spec = specs.get(f.name)
+            out[f.name] = 2 if spec is not None and "integer" in describe(spec) else 0.5
+    return out
+
+
+CASES = [(key, name) for key in sorted(DECLARED) for name in _parameters(key, _owner(key))]
+BAD = st.sampled_from([None, True, False, "1", "0.5", "", float("nan"), float("inf"), -float("inf"), -1, 0, 1, 2,
+                       0.5, -0.5, 1.5, 3.0, 2 ** 40, 10 ** 12, 1e300, -2 ** 40, (), [1], {}, np.int64(2),
+                       np.float64(0.5), np.bool_(True), complex(1, 1), "velocity", "sparse", "rgb_array"])
+
+
+def test_the_walk_covers_every_world_and_every_configuration():
+    """Every public world class taking parameters, and every ``*Config`` dataclass, is declared."""
+    declared = {key.removesuffix(".__init__") for key in DECLARED}
+    skipped = {"worlds.physics.Agent": "built by the disk worlds from their declared parameters, never by a user",
+               "worlds.render.Renderer": "drawing only; its size is the world's declared render_size",
+               "worlds.render.HumanWindow": "a pygame window, opened only by render_mode='human'",
+               "worlds.physics.Block": "built by the kitchen from its declared block sizes and masses",
+               "worlds.layout.Layout": "made by Layout.from_string from text (its errors give line and column)",
+               "worlds.validation.Pair": "a declaration, not a setting"}
+    missing = []
+    for name in PACKAGES:
+        package = importlib.import_module(name)
+        for info in pkgutil.walk_packages(package.__path__, f"{name}."):
+            if info.name.endswith("__main__"):
+                continue
+            module = importlib.import_module(info.name)
+            for cls_name, cls in vars(module).items():
+                if (not isinstance(cls, type) or cls.__module__ != info.name or cls_name.startswith("_")
+                        or issubclass(cls, BaseException)):
+                    continue
+                key = f"{info.name}.{cls_name}"
+                world = name == "worlds" and len(inspect.signature(cls).parameters) > 0
+                config = cls_name.endswith("Config") and dataclasses.is_dataclass(cls) and not name == "skillworks"
+                if (world or config) and key not in declared and key not in skipped:
+                    missing.append(key)
+    assert missing == [], missing
+
+
+def _call(target, arguments: dict):
+    if isinstance(target, type) and dataclasses.is_dataclass(target):
+        return target(**{**_required_fields(target), **arguments})
+    return target(**arguments)
+
+
+@pytest.mark.parametrize("key, name", CASES, ids=[f"{k.removesuffix('.__init__')}:{n}" for k, n in CASES])
+@settings(deadline=None)
+@given(value=BAD)
+def test_every_declared_parameter_is_accepted_and_works_or_refused_naming_it(key, name, value, tmp_path_factory):
+    target = _owner(key)
+    spec = _parameters(key, target)[name]
+    arguments = {**_minimal_arguments(tmp_path_factory.mktemp("w")).get(key, {}), name: value}
+    try:
+        check(value, spec, name)
+        allowed = True
+    except (ValueError, TypeError):
+        allowed = False
+    try:
+        obj = _call(target, arguments)
+    except (ValueError, TypeError) as e:   # refused as declared, or by a rule tying several parameters together
+        assert allowed or re.search(rf"\b{name}\b", str(e)), f"the refusal does not name {name}: {e}"
+        return
+    assert allowed, f"{key}({name}={value!r}) was accepted, but its declaration refuses it"
+    if hasattr(obj, "reset") and hasattr(obj, "action_space"):     # a world: it resets and steps
+        obj.reset(seed=0)
+        obj.step(np.zeros(obj.n_envs, dtype=int) if hasattr(obj, "n_envs") else obj.action_space.sample())
+        getattr(obj, "close", lambda: None)()
+
