@@ -191,7 +191,7 @@ def test_reset_options_override_start_and_goal():
     assert info["cell"] == (9, 2) and tuple(obs[4:]) == env.cell_center((2, 2))
     obs, info = env.reset(seed=0)
     assert tuple(obs[4:]) == env.cell_center(G1)
-    with pytest.raises(ValueError, match="unknown reset options"):
+    with pytest.raises(ValueError, match="unknown reset option"):
         env.reset(options={"begin": (1, 1)})
 
 

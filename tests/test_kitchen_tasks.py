@@ -263,7 +263,7 @@ def test_bad_arguments_name_the_parameter(kwargs, name):
 
 
 @pytest.mark.parametrize("options, match", [
-    ({"colour": 1}, "unknown reset options"), ({"targets": ["sink"]}, "targets"),
+    ({"colour": 1}, "unknown reset option"), ({"targets": ["sink"]}, "targets"),
     ({"targets": ["sink", "oven", "bin"]}, "oven"), ({"start": "S"}, "start"),
     ({"blocks": [(5, 2), (5, 2), (7, 5)]}, "distinct"),
 ])

@@ -151,6 +151,21 @@ def test_huge_sizes_are_refused_before_anything_is_allocated(build, message):
         eval(build)
 
 
+@pytest.mark.parametrize("world", ["GridFourRooms-v0", "FourRooms-v0", "Kitchen-v0", "KitchenOrder-v0", "Particle-v0",
+                                   "Pendulum-v0", "CartPoleSwingUp-v0"])
+def test_every_world_refuses_reset_options_it_does_not_take(world):
+    import gymnasium as gym
+
+    env = gym.make(f"worlds/{world}").unwrapped
+    env.reset(seed=0, options=None)
+    env.reset(seed=0, options={})
+    with pytest.raises(InvalidParameter, match=r"\.reset: unknown reset option 'strat' \(it takes: "):
+        env.reset(seed=0, options={"strat": (1, 1)})
+    with pytest.raises(ParameterTypeError, match=r"\.reset: options = 'start': must be a dict"):
+        env.reset(seed=0, options="start")
+    env.close()
+
+
 # --------------------------------------------------------------------------- the limits page
 BEGIN, END = "<!-- declared parameters: begin -->", "<!-- declared parameters: end -->"
 

@@ -85,7 +85,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .render import FrameRendering
-from .validation import LIMITS, choice, declare, integer, optional, real
+from .validation import LIMITS, check_options, choice, declare, integer, optional, real
 
 GRAVITY = 9.82
 """``g`` (m/s²), as in ``dynamics_cp.m``."""
@@ -172,6 +172,7 @@ class CartPoleSwingUpEnv(FrameRendering, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        check_options(options, (), "CartPoleSwingUpEnv.reset")
         self.state = self.init_std * self.np_random.standard_normal(4)
         self.t = 0
         if self.render_mode == "human":

@@ -121,7 +121,7 @@ import numpy as np
 from gymnasium import spaces
 
 from . import physics
-from .validation import declare, flag
+from .validation import check_options, declare, flag
 from .layout import Cell, Layout
 from .layouts import FOUR_ROOMS, G1
 
@@ -247,12 +247,7 @@ class FourRoomsEnv(physics.DiskWorld):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if options is not None and not isinstance(options, dict):
-            raise ValueError(f"reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        unknown = set(options) - {"start", "goal", "position", "velocity"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}: use 'start', 'goal', 'position', 'velocity'")
+        options = check_options(options, ("start", "goal", "position", "velocity"), "FourRoomsEnv.reset")
         goal = self._layout_cell("goal", options["goal"]) if options.get("goal") is not None else self._default_goal
         if goal != self._goal:
             self._set_goal(goal)

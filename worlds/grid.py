@@ -134,7 +134,7 @@ from .grid_model import (DYNAMICS, GRID_PARAMETERS, CellSpec, LazyExactModel, dy
                          outcome_lists, resolve_cell, slip_model, slip_thresholds, successor_table)
 from .layout import MOVES, Cell, Layout
 from .layouts import FOUR_ROOMS, G1, START
-from .validation import choice, declare, integer, optional
+from .validation import check_options, choice, declare, integer, optional
 
 __all__ = [
     "GridWorld",
@@ -326,7 +326,8 @@ class GridWorld(LazyExactModel, gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self._slips = iter(())  # discard slip outcomes drawn from the previous generator
-        if options and options.get("start") is not None:
+        options = check_options(options, ("start",), "GridWorld.reset")
+        if options.get("start") is not None:
             cell = resolve_cell(self.layout, options["start"], "start")
             s = self.layout.index[cell]
         elif self.start is None:

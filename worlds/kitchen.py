@@ -135,7 +135,7 @@ import pymunk
 from gymnasium import spaces
 
 from . import physics
-from .validation import declare, flag, integer, real
+from .validation import check_options, declare, flag, integer, real
 from .layout import Cell, Layout, LayoutError
 
 KITCHEN_TEXT = """\
@@ -365,12 +365,7 @@ class KitchenEnv(physics.DiskWorld):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         super().reset(seed=seed)
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        unknown = set(options) - {"start", "blocks"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}: use 'start' and/or 'blocks'")
+        options = check_options(options, ("start", "blocks"), "KitchenEnv.reset")
         rng = self.np_random
         start = self._layout_cell("start", options["start"]) if options.get("start") is not None else self._default_start
         if options.get("blocks") is not None:

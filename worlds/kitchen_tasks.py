@@ -113,7 +113,7 @@ from __future__ import annotations
 
 import itertools
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 from typing import Any
@@ -123,7 +123,7 @@ import numpy as np
 
 from .kitchen import KITCHEN, TARGETS, KitchenEnv
 from .layout import Cell
-from .validation import declare, declare_fields, flag, integer
+from .validation import check_options, declare, declare_fields, flag, integer
 
 __all__ = ["REGIONS", "SHELF", "DOORWAY", "BLOCKER_CELL", "DISHES", "DIFFICULTIES", "PER_REGION", "HARD_TASKS",
            "KitchenTask", "make_task", "draw_targets", "target_draws", "order_probability", "KitchenOrderEnv"]
@@ -292,12 +292,7 @@ class KitchenOrderEnv(KitchenEnv):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         gym.Env.reset(self, seed=seed)
-        if options is not None and not isinstance(options, Mapping):
-            raise ValueError(f"reset options must be a dict, got {options!r}")
-        options = dict(options or {})
-        unknown = set(options) - {"targets", "blocks", "start"}
-        if unknown:
-            raise ValueError(f"unknown reset options {sorted(unknown)}: use 'targets', 'blocks' and/or 'start'")
+        options = check_options(options, ("targets", "blocks", "start"), "KitchenOrderEnv.reset")
         rng = self.np_random
         if options.get("targets") is not None:
             self.targets = self._targets_option(options["targets"])

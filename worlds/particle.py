@@ -80,7 +80,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .render import FrameRendering
-from .validation import LIMITS, choice, declare, integer, optional
+from .validation import LIMITS, check_options, choice, declare, integer, optional
 
 MASS = 1.0
 DT = 0.01
@@ -193,6 +193,7 @@ class ParticleEnv(FrameRendering, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        check_options(options, (), "ParticleEnv.reset")
         if self.reset_mode == "uniform":
             self.state = self.np_random.uniform(-UNIFORM_RESET, UNIFORM_RESET)
         else:

@@ -78,7 +78,7 @@ import numpy as np
 from gymnasium import spaces
 
 from .render import FrameRendering
-from .validation import LIMITS, choice, declare, flag, integer, optional, real
+from .validation import LIMITS, check_options, choice, declare, flag, integer, optional, real
 
 CONTROLS = (-5.0, 0.0, 5.0)
 GRAVITY = 9.81
@@ -120,6 +120,7 @@ class PendulumEnv(FrameRendering, gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        check_options(options, (), "PendulumEnv.reset")
         if self.reset_mode == "uniform":
             self.theta = float(self.np_random.uniform(0.0, TWO_PI))
             self.omega = float(self.np_random.uniform(-1.0, 1.0))

@@ -35,7 +35,7 @@ import functools
 import inspect
 import math
 import os
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from types import UnionType
@@ -45,8 +45,8 @@ import numpy as np
 from pydantic import Field, Strict, TypeAdapter, ValidationError
 
 __all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "choice", "optional", "flag", "Pair",
-           "declare", "declare_fields", "check", "check_fields", "field_specs", "check_folder", "describe", "declarations",
-           "limits_table", "LIMITS", "check_table", "max_workers"]
+           "declare", "declare_fields", "check", "check_fields", "check_options", "field_specs", "check_folder",
+           "describe", "declarations", "limits_table", "LIMITS", "check_table", "max_workers"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -390,3 +390,18 @@ def check_folder(value: Any, name: str, owner: str = "", *, exists: bool) -> Pat
         if part.exists() and not part.is_dir():
             raise InvalidParameter(f"{where}{name} = {os.fspath(value)!r}: {os.fspath(part)!r} is a file, not a folder")
     return path
+
+
+def check_options(options: Any, allowed: tuple[str, ...], owner: str) -> dict[str, Any]:
+    """``reset``'s ``options`` as a dict: ``None`` is ``{}``; anything but a mapping, or a key not in ``allowed``
+    (a misspelt ``"strat"`` would otherwise be ignored), is refused naming ``owner`` and the keys it takes."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise ParameterTypeError(f"{owner}: options = {options!r}: must be a dict (got {type(options).__name__})")
+    unknown = sorted(set(options) - set(allowed), key=repr)
+    if unknown:
+        takes = ", ".join(repr(k) for k in allowed) if allowed else "none"
+        raise InvalidParameter(f"{owner}: unknown reset option{'s' if len(unknown) > 1 else ''} "
+                               f"{', '.join(repr(k) for k in unknown)} (it takes: {takes})")
+    return dict(options)
