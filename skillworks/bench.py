@@ -22,9 +22,8 @@ from typing import Annotated
 import tyro
 from tqdm.auto import tqdm
 
-from .commands import UsageError, command_main, doc_summary, parse, plain_text
+from .commands import UsageError, command_main, doc_summary, out_folder, parse, plain_text
 from .processes import popen, terminate_on_sigterm
-from .runs import default_run_dir
 
 __all__ = ["BenchArgs", "find_benchmarks", "main"]
 
@@ -101,7 +100,7 @@ def _bench(args: BenchArgs) -> int:
     unknown = [n for n in names if n not in found]
     if unknown:
         raise UsageError(f"unknown benchmark(s) {unknown}; available: {', '.join(found)}")
-    out = args.out if args.out is not None else default_run_dir("bench")
+    out = out_folder(args.out, "bench")
     out.mkdir(parents=True, exist_ok=True)
     failed = []
     bar = tqdm(names, desc="benchmarks", unit="benchmark", disable=args.quiet)

@@ -41,7 +41,8 @@ from worlds.validation import (InvalidParameter, check, check_fields, check_fold
 from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
 
 __all__ = ["UsageError", "Command", "check_ranges", "check_workers", "check_seed", "version_line", "tyro_message",
-           "parse", "command_main", "experiment_main", "doc_summary", "plain_text", "negated_help", "HELP_REGISTRY"]
+           "parse", "out_folder", "command_main", "experiment_main", "doc_summary", "plain_text", "negated_help",
+           "HELP_REGISTRY"]
 
 T = TypeVar("T")
 
@@ -285,6 +286,15 @@ def parse(cls: type[T], argv: list[str], prog: str, description: str | None = No
         raise UsageError(" ".join(str(e).split())) from None
 
 
+def out_folder(out: Path | None, command: str) -> Path:
+    """A command's run folder: ``out`` (``--out``), or ``runs/<command>-<time>``; a :class:`UsageError`, before
+    anything is written, if it is a file or lies under one (:func:`worlds.validation.check_folder`)."""
+    try:
+        return check_folder(out if out is not None else default_run_dir(command), "--out", exists=False)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
+
+
 def command_main(prog: str, body: Callable[[list[str]], int], argv: list[str] | None = None) -> int:
     """Run ``body(argv)``: ``--version`` prints :func:`version_line`; a :class:`UsageError` is one line, status 2."""
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -317,11 +327,7 @@ def experiment_main(command: str, cls: type[Command], run: Callable[..., dict[st
 
     def body(argv: list[str]) -> int:
         args = parse(cls, argv, prog, description)
-        out = args.out if args.out is not None else default_run_dir(command)
-        try:
-            check_folder(out, "--out", exists=False)
-        except ValueError as e:
-            raise UsageError(str(e)) from None
+        out = out_folder(args.out, command)
         try:
             summary = run(args.config, out, progress=not args.quiet, tensorboard=args.tensorboard)
         except RunFolderError as e:

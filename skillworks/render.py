@@ -3,7 +3,9 @@
 The episode goes to ``<out>/episode.gif`` (``--format mp4`` needs ``imageio-ffmpeg``); the
 default policy takes uniformly random actions (seeded by ``--seed``), ``--policy
 MODULE:FACTORY`` names a function ``env -> policy`` (``obs -> action``, or an object with
-``act``).
+``act``) that is marked as one with :func:`policy_factory`.  A name that is not so marked
+(``os:system``, say) is refused before it is called: a command line never calls an
+arbitrary function.
 """
 
 from __future__ import annotations
@@ -13,14 +15,39 @@ import importlib
 import sys
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Annotated, Literal
+from collections.abc import Callable
+from typing import Annotated, Any, Literal, TypeVar
 
 import tyro
 
-from .commands import UsageError, command_main, doc_summary, parse
-from .runs import default_run_dir
+from .commands import UsageError, command_main, doc_summary, out_folder, parse
+from .registry import TARGET
 
-__all__ = ["RenderArgs", "world_id", "main"]
+__all__ = ["RenderArgs", "world_id", "policy_factory", "resolve_policy", "main"]
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+def policy_factory(fn: F) -> F:
+    """Mark ``fn`` (``env -> policy``) as a policy factory that ``skillworks render --policy MODULE:NAME`` may call."""
+    fn.__skillworks_policy_factory__ = True  # type: ignore[attr-defined]
+    return fn
+
+
+def resolve_policy(target: str) -> Callable[[Any], Any]:
+    """The policy factory named ``MODULE:NAME``, imported but not called; a :class:`UsageError` unless it exists
+    and is marked by :func:`policy_factory`."""
+    if not TARGET.fullmatch(target):
+        raise UsageError(f"--policy must be 'random' or MODULE:FACTORY, got {target!r}")
+    module_name, _, name = target.partition(":")
+    try:
+        factory = getattr(importlib.import_module(module_name), name)
+    except (ImportError, AttributeError) as e:
+        raise UsageError(f"--policy {target}: {e}") from None
+    if not getattr(factory, "__skillworks_policy_factory__", False):
+        raise UsageError(f"--policy {target}: {name} is not a policy factory (mark a function env -> policy with "
+                         "@skillworks.render.policy_factory)")
+    return factory
 
 
 @dataclass
@@ -49,7 +76,7 @@ class RenderArgs:
             raise ValueError(f"--max-steps must be ≥ 1, got {self.max_steps}")
         if self.fps is not None and not self.fps > 0:
             raise ValueError(f"--fps must be positive, got {self.fps}")
-        if self.policy != "random" and not self.policy.partition(":")[2]:
+        if self.policy != "random" and not TARGET.fullmatch(self.policy):
             raise ValueError(f"--policy must be 'random' or MODULE:FACTORY, got {self.policy!r}")
 
 
@@ -76,18 +103,15 @@ def _render(args: RenderArgs) -> int:
     from worlds.render import record_episode
 
     world = world_id(args.world)
-    out = args.out if args.out is not None else default_run_dir("render")
+    factory = None if args.policy == "random" else resolve_policy(args.policy)  # refused before any call
+    out = out_folder(args.out, "render")
     env = gym.make(world, render_mode="rgb_array")
     try:
         if args.policy == "random":
             env.action_space.seed(args.seed)
             policy = lambda obs: env.action_space.sample()  # noqa: E731
         else:
-            module_name, _, factory = args.policy.partition(":")
-            try:
-                policy = getattr(importlib.import_module(module_name), factory)(env)
-            except (ImportError, AttributeError) as e:
-                raise UsageError(f"--policy {args.policy}: {e}") from None
+            policy = factory(env)
         out.mkdir(parents=True, exist_ok=True)
         info = record_episode(env, policy, out / f"episode.{args.format}", seed=args.seed, max_steps=args.max_steps,
                               fps=args.fps)

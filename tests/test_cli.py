@@ -146,6 +146,11 @@ def test_continuous_world_has_its_own_flags(capsys):
     (["option-learning", "--slip", "-1"], "slip = -1.0: must be a finite real number in [0, 1]"),
     (["ablate", "hallway-options", "--workers", "0"], "ablate: workers = 0: must be an integer ≥ 1"),
     (["ablate", "hallway-options", "--workers", "10000"], "ablate: workers = 10000: this machine has"),
+    (["render", "GridFourRooms", "--policy", "os:system"], "--policy os:system: system is not a policy factory"),
+    (["render", "GridFourRooms", "--policy", "shutil:rmtree"], "--policy shutil:rmtree: rmtree is not a policy factory"),
+    (["render", "GridFourRooms", "--out", "afile"], "--out = 'afile': 'afile' is a file, not a folder"),
+    (["bench", "gridworld", "--out", "afile/x"], "--out = 'afile/x': 'afile' is a file, not a folder"),
+    (["ablate", "hallway-options", "--out", "afile"], "--out = 'afile': 'afile' is a file, not a folder"),
     (["render", "GridFourRooms", "--max-steps", "0"], "--max-steps must be ≥ 1, got 0"),
 ])
 def test_bad_values_are_one_line_usage_errors_and_write_nothing(args, message, tmp_path, monkeypatch, capsys):
@@ -160,8 +165,9 @@ def test_bad_values_are_one_line_usage_errors_and_write_nothing(args, message, t
 
 
 def test_usage_error_in_a_fresh_process_has_no_traceback(tmp_path):
-    for args, message in ((["hallway", "--episodes", "-5"], "episodes must be positive"),
-                          (["hallway", "--slip", "2"], "slip is a probability")):
+    for args, message in ((["hallway", "--episodes", "-5"], "episodes = -5: must be an integer ≥ 1"),
+                          (["hallway", "--slip", "2"], "slip = 2.0: must be a finite real number in [0, 1]"),
+                          (["hallway", "--workers", "10000"], "workers = 10000: this machine has")):
         out = _skillworks(*args, cwd=tmp_path)
         lines = out.stderr.splitlines()
         assert out.returncode == 2 and out.stdout == "" and len(lines) == 1
@@ -326,3 +332,23 @@ def test_ablate_lists_and_prints_suites(tmp_path, capsys):
     path = tmp_path / "suite.toml"
     path.write_text(capsys.readouterr().out)
     assert load_spec(path).to_dict() == suite("hallway-options", seeds=3).to_dict() | {"name": "my-hallway-options"}
+
+
+def test_render_calls_a_policy_factory_only_when_it_is_marked_as_one(tmp_path, monkeypatch, capsys):
+    """``--policy MODULE:NAME`` imports the module but calls NAME only if ``@policy_factory`` marks it."""
+    (tmp_path / "my_policies.py").write_text(
+        "from skillworks.render import policy_factory\n"
+        "CALLED = []\n"
+        "def unmarked(env):\n    CALLED.append(env)\n    return lambda obs: 0\n"
+        "@policy_factory\n"
+        "def always_up(env):\n    CALLED.append(env)\n    return lambda obs: 0\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["render", "GridFourRooms", "--policy", "my_policies:unmarked", "--out", "a", "--quiet"]) == 2
+    import my_policies
+
+    assert my_policies.CALLED == [] and not (tmp_path / "a").exists()
+    assert "unmarked is not a policy factory" in capsys.readouterr().err
+    assert cli.main(["render", "GridFourRooms", "--policy", "my_policies:always_up", "--out", "b", "--quiet",
+                     "--max-steps", "5"]) == 0
+    assert len(my_policies.CALLED) == 1 and (tmp_path / "b" / "episode.gif").exists()

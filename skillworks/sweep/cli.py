@@ -31,8 +31,8 @@ import tyro
 
 from worlds.validation import check, integer
 
-from ..commands import UsageError, check_workers, command_main, doc_summary, parse
-from ..runs import RunFolderError, default_run_dir
+from ..commands import UsageError, check_workers, command_main, doc_summary, out_folder, parse
+from ..runs import RunFolderError
 from .runner import Interrupted, Sweep
 from .spec import SweepConfigError, SweepSpec, load_spec
 from .summary import summarize
@@ -92,7 +92,7 @@ def run_spec(spec: SweepSpec, args: SweepArgs, command: str) -> int:
             raise UsageError("--summarize reads a sweep folder: give it with --out")
         print(summarize(args.out))
         return 0
-    out = args.out if args.out is not None else default_run_dir(f"{command}-{spec.name}" if spec.name else command)
+    out = out_folder(args.out, f"{command}-{spec.name}" if spec.name else command)
     sweep = Sweep(spec, out, backend=args.backend, workers=args.workers, ray_address=args.ray_address,
                   progress=not args.quiet, tensorboard=args.tensorboard)
     try:
