@@ -31,7 +31,6 @@ from pathlib import Path
 from typing import Annotated, Any, Generic, TypeVar, get_args, get_origin, get_type_hints
 from collections.abc import Callable
 
-import numpy as np
 import tyro
 from tyro.constructors import ConstructorRegistry, StructConstructorSpec, StructTypeInfo
 
@@ -189,19 +188,14 @@ def _base(annotation: Any) -> Any:
 
 def check_seed_value(seed: Any) -> int:
     """``seed`` as an ``int`` if it is an integer ≥ 0 (never a bool), else ``ValueError``."""
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed must be an integer ≥ 0, got {seed!r}")
-    return int(seed)
+    return check(seed, integer(ge=0), "seed")
 
 
 def check_seed(config: Any, names: tuple[str, ...] = ("seed",)) -> None:
-    """A ``ValueError`` naming the first of ``names`` (present on ``config``) that is not an int ≥ 0."""
+    """A ``ValueError`` naming the first of ``names`` (present on ``config``) that is not an integer ≥ 0."""
     for name in names:
-        if not hasattr(config, name):
-            continue
-        value = getattr(config, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise ValueError(f"{name} = {value!r}: a seed must be an int ≥ 0")
+        if hasattr(config, name):
+            check(getattr(config, name), integer(ge=0), name, type(config).__name__)
 
 
 def version_line() -> str:

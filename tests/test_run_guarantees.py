@@ -194,10 +194,10 @@ def test_negative_seed_flags_and_config_seeds_are_refused(tmp_path, capsys):
     from skillworks.experiments.option_critic import TransferConfig
 
     for cls in (HallwayConfig, PredictionConfig, CourseConfig, TransferConfig):
-        with pytest.raises(ValueError, match="seed = -1: a seed must be an int ≥ 0"):
+        with pytest.raises(ValueError, match=f"{cls.__name__}: seed = -1: must be an integer ≥ 0"):
             cls(seed=-1)
     assert cli.main(["hallway", "--seed", "-1", "--out", str(tmp_path / "h")]) == 2
-    assert "a seed must be an int ≥ 0" in capsys.readouterr().err and not (tmp_path / "h").exists()
+    assert "HallwayConfig: seed = -1: must be an integer ≥ 0" in capsys.readouterr().err and not (tmp_path / "h").exists()
     spec = tmp_path / "spec.json"
     spec.write_text(json.dumps(spec_dict()))
     assert cli.main(["ablate", str(spec), "--seed", "-2", "--out", str(tmp_path / "o")]) == 2

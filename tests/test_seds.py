@@ -344,9 +344,9 @@ def test_the_hallway_comparison_runs_and_checks_its_config():
             assert 0.0 <= out[f"{kind}_{where}_success"] <= 1.0
             assert len(out[f"{kind}_{where}_per_seed"]) == 1
     assert 0.0 < out["seds_fit_error_mean"] < 1.5
-    with pytest.raises(ValueError, match="n_demos must be positive, got 0"):
+    with pytest.raises(ValueError, match="SedsHallwayConfig: n_demos = 0: must be an integer ≥ 1"):
         SedsHallwayConfig(n_demos=0)
-    with pytest.raises(ValueError, match=r"near_fraction must be in \(0, 1\], got 1.5"):
+    with pytest.raises(ValueError, match=r"SedsHallwayConfig: near_fraction = 1.5: must be a finite real number in \(0, 1\]"):
         SedsHallwayConfig(near_fraction=1.5)
     with pytest.raises(ValueError, match=r"options must hold indices in \[0, 8\), got 8"):
         run(SedsHallwayConfig(options=(8,)))
