@@ -102,8 +102,6 @@ class BatchedConfig:
             raise ValueError(f"alpha must lie in (0, 1], got {self.alpha!r}")
         if not (_real(self.epsilon) and 0.0 <= self.epsilon <= 1.0):
             raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon!r}")
-        if not (_real(self.initial) and np.isfinite(self.initial)):
-            raise ValueError(f"initial must be a finite number, got {self.initial!r}")
 
 
 def _real(x) -> bool:

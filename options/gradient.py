@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from worlds.validation import declare_fields
+
 from .core import checkpoint
 from .core.saveable import embed, embedded
 from .models import OptionModels

@@ -59,6 +59,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from worlds.validation import declare_fields
+
 from .core import checkpoint
 from .learners import EpsilonGreedy, greedy
 from .models import OptionModels, smdp_value_iteration

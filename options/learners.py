@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from worlds.validation import LIMITS, check_table, declare_fields, integer, optional, real
+
 from .core import checkpoint
 from .core.protocol import check_mask
 from .smdp import OptionLearner

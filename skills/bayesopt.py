@@ -75,6 +75,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from worlds.validation import declare_fields
+
 from .optimizers import Optimizer
 
 WARPS = ("none", "log")

@@ -59,6 +59,7 @@ from gymnasium import spaces
 from torch import nn
 
 from worlds.validation import declare_fields
+
 from options.core import checkpoint
 from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
 from options.core.rollout import PrimitiveLoop
@@ -94,9 +95,7 @@ class DDPGConfig:
         self.buffer_size = check_count(self.buffer_size, "buffer_size", optional=False)
         self.learning_starts = check_natural(self.learning_starts, "learning_starts")
         self.batch_size = check_count(self.batch_size, "batch_size", optional=False)
-        self.tau = check_positive(self.tau, "tau")
-        if self.tau > 1.0:
-            raise ValueError(f"tau must be a finite number in (0, 1], got {self.tau!r}")
+        self.tau = check_gamma(self.tau, "tau")  # a discount's range, (0, 1]
         self.gamma = check_gamma(self.gamma)
         if self.noise not in NOISES:
             raise ValueError(f"noise must be one of {NOISES}, got {self.noise!r}")

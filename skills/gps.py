@@ -46,6 +46,7 @@ import torch
 from torch import nn
 
 from worlds.validation import declare_fields
+
 from options.core.checks import check_count, check_positive
 
 from .base import Skill

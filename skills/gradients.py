@@ -66,6 +66,7 @@ import torch
 from torch import nn
 
 from worlds.validation import declare_fields
+
 from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
 from options.core.rollout import PrimitiveLoop
 from options.core.transition import Transition

@@ -55,7 +55,8 @@ from typing import Any
 
 import numpy as np
 
-from worlds.validation import declare_fields
+from worlds.validation import check, declare_fields, real
+
 from options.core.checks import check_count, check_positive
 
 
@@ -273,9 +274,7 @@ class ILQRConfig:
         for name in ("tol", "mu_min", "mu_max", "fd_eps"):
             setattr(self, name, check_positive(getattr(self, name), name))
         self.mu_init = check_positive(self.mu_init, "mu_init", allow_zero=True)
-        self.mu_factor = check_positive(self.mu_factor, "mu_factor")
-        if self.mu_factor <= 1.0:
-            raise ValueError(f"mu_factor must be a finite number > 1, got {self.mu_factor!r}")
+        self.mu_factor = check(self.mu_factor, real(gt=1), "mu_factor")
         if len(self.alphas) == 0 or not all(0 < a <= 1 for a in self.alphas):
             raise ValueError(f"alphas must be step sizes in (0, 1], got {self.alphas!r}")
         if self.derivatives not in ("fd", "autograd"):

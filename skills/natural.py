@@ -58,6 +58,7 @@ from torch import nn
 from torch.func import functional_call, jacfwd
 
 from worlds.validation import LIMITS, check_fields, declare_fields, integer, real
+
 from options.core.protocol import Budget, Callback, Learner
 from options.core.rollout import PrimitiveLoop
 from options.core.transition import Transition

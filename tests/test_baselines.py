@@ -90,13 +90,13 @@ def test_sac_runs_seeded_on_a_box_and_refuses_a_discrete_action_space():
 
 
 @pytest.mark.parametrize(("kwargs", "match"), [
-    ({"total_steps": 0}, "total_steps must be a positive integer, got 0"),
-    ({"total_steps": 10.5}, "total_steps must be a positive integer, got 10.5"),
-    ({"total_steps": True}, "total_steps must be a positive integer, got True"),
-    ({"eval_episodes": 0}, "eval_episodes must be a positive integer, got 0"),
-    ({"seed": -1}, "seed must be a non-negative integer, got -1"),
+    ({"total_steps": 0}, "total_steps = 0: must be an integer ≥ 1"),
+    ({"total_steps": 10.5}, "total_steps = 10.5: must be an integer ≥ 1"),
+    ({"total_steps": True}, "total_steps = True: must be an integer ≥ 1"),
+    ({"eval_episodes": 0}, "eval_episodes = 0: must be an integer ≥ 1"),
+    ({"seed": -1}, "seed = -1: must be an integer ≥ 0"),
     ({"algo": "dqn"}, r"algo must be one of \['ppo', 'sac'\], got 'dqn'"),
-    ({"checkpoints": 0}, "checkpoints must be a positive integer, got 0"),
+    ({"checkpoints": 0}, "checkpoints = 0: must be an integer ≥ 1"),
 ])
 def test_flat_success_refuses_bad_input(kwargs, match):
     args = {"make_env": Reach, "algo": "ppo", "total_steps": 100, "seed": 0} | kwargs
@@ -108,12 +108,12 @@ def test_matched_budget_is_factor_times_the_hierarchy():
     assert matched_budget(101_234) == 1_012_340
     assert matched_budget(5_000, factor=3) == 15_000
     assert matched_budget(np.int64(7), np.int64(2)) == 14
-    for bad, match in ((0, "hierarchy_steps must be a positive integer, got 0"),
-                       (-5, "hierarchy_steps must be a positive integer, got -5"),
-                       (2.5, "hierarchy_steps must be a positive integer, got 2.5")):
+    for bad, match in ((0, "hierarchy_steps = 0: must be an integer ≥ 1"),
+                       (-5, "hierarchy_steps = -5: must be an integer ≥ 1"),
+                       (2.5, "hierarchy_steps = 2.5: must be an integer ≥ 1")):
         with pytest.raises(ValueError, match=match):
             matched_budget(bad)
-    with pytest.raises(ValueError, match="factor must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="factor = 0: must be an integer ≥ 1"):
         matched_budget(10, factor=0)
 
 
@@ -127,9 +127,9 @@ def test_budget_report_adds_the_parts_and_checks_the_sums():
         BudgetReport(31, 10, 20, 310, 10)
     with pytest.raises(ValueError, match="flat_steps must equal factor \\* hierarchy_steps = 300"):
         BudgetReport(30, 10, 20, 301, 10)
-    with pytest.raises(ValueError, match="skill_steps must be a non-negative integer, got -1"):
+    with pytest.raises(ValueError, match="skill_steps = -1: must be an integer ≥ 0"):
         BudgetReport.matched(-1, 5)
-    with pytest.raises(ValueError, match="hierarchy_steps must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="hierarchy_steps = 0: must be an integer ≥ 1"):
         BudgetReport.matched(0, 0)
 
 
@@ -140,7 +140,7 @@ def test_the_high_level_rule_counts_the_skills_as_given():
     assert BudgetReport.matched(96_000, 5_123).rule == "10x (skill training + high level)"
     with pytest.raises(ValueError, match="flat_steps must equal factor \\* high_level_steps = 50"):
         BudgetReport(30, 25, 5, 300, 10, "high_level")
-    with pytest.raises(ValueError, match="high_level_steps must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="high_level_steps = 0: must be an integer ≥ 1"):
         BudgetReport.matched(10, 0, counts="high_level")
     with pytest.raises(ValueError, match=r"counts must be one of \['pipeline', 'high_level'\], got 'all'"):
         BudgetReport.matched(10, 5, counts="all")
@@ -167,5 +167,5 @@ def test_flat_budget_is_the_one_rule_for_every_task():
     steps, keys = flat_budget(110_040, 5_156, full=False, flat_steps=2000)
     assert steps == 2000 == keys["flat_steps"] and keys["rule_flat_steps"] == 51_560
     assert keys["budget_rule"] == "fixed by the caller" and keys["hierarchy_steps"] == 115_196
-    with pytest.raises(ValueError, match="flat_steps must be a positive integer, got -3"):
+    with pytest.raises(ValueError, match="flat_steps = -3: must be an integer ≥ 1"):
         flat_budget(1, 1, full=True, flat_steps=-3)

@@ -179,7 +179,7 @@ def test_bad_input_is_refused():
     for seeds in (0, -2):
         with pytest.raises(ValueError, match=f"seeds must be a positive number of seeds, got {seeds}"):
             learn_seeds(world, good, seeds)
-    with pytest.raises(ValueError, match=r"runs\[0\].seed must be a non-negative integer, got -1"):
+    with pytest.raises(ValueError, match=r"runs\[0\].seed = -1: must be an integer ≥ 0"):
         learn_seeds(world, good, [-1])
     with pytest.raises(ValueError, match="runs is empty"):
         learn_runs([])
@@ -196,9 +196,9 @@ def test_bad_input_is_refused():
         BatchedConfig(initial=float("nan"))
     with pytest.raises(ValueError, match="learner must be one of"):
         BatchedConfig(learner="dqn")
-    with pytest.raises(ValueError, match="episodes must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="episodes = 0: must be an integer ≥ 1"):
         BatchedConfig(episodes=0)
-    with pytest.raises(ValueError, match="gamma must be a finite number in"):
+    with pytest.raises(ValueError, match="gamma = .*: must be a finite real number in"):
         BatchedConfig(gamma=1.5)
     with pytest.raises(ValueError, match="the vectorised path runs q-learning and sarsa"):
         learning_runs(HallwayConfig(learner="policy-gradient"), [("G1", "H", 0)])

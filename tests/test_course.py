@@ -68,7 +68,7 @@ def test_criterion_matches_brute_force_on_random_lengths():
 
 
 def test_criterion_bad_input():
-    with pytest.raises(ValueError, match="window must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="window = 0: must be an integer ≥ 1"):
         course.criterion_episode([500] * 3, window=0)
     with pytest.raises(ValueError, match="window"):
         course.criterion_episode([500] * 3, window=2.5)

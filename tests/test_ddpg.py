@@ -233,26 +233,26 @@ def test_a_short_learn_on_pendulum_v1_improves_over_the_initial_policy():
 
 
 @pytest.mark.parametrize("field, value, match", [
-    ("learning_rate", 0.0, "learning_rate must be a finite number > 0, got 0.0"),
+    ("learning_rate", 0.0, "learning_rate = 0.0: must be a finite real number > 0"),
     ("learning_rate", "1e-3", "DDPGConfig: learning_rate = '1e-3': must be a finite real number \\(got str\\)"),
     ("learning_rate", float("inf"), "DDPGConfig: learning_rate = inf: must be a finite real number$"),
-    ("buffer_size", 0, "buffer_size must be a positive integer"),
+    ("buffer_size", 0, "buffer_size = .*: must be an integer ≥ 1"),
     ("buffer_size", 1000.0, "DDPGConfig: buffer_size = 1000.0: must be an integer \\(got float\\)"),
-    ("learning_starts", -1, "learning_starts must be a non-negative integer"),
+    ("learning_starts", -1, "learning_starts = .*: must be an integer ≥ 0"),
     ("learning_starts", True, "DDPGConfig: learning_starts = True: must be an integer \\(got bool\\)"),
-    ("batch_size", 0, "batch_size must be a positive integer"),
-    ("tau", 0.0, "tau must be a finite number > 0, got 0.0"),
-    ("tau", 1.5, r"tau must be a finite number in \(0, 1\], got 1.5"),
-    ("gamma", 1.01, r"gamma must be a finite number in \(0, 1\], got 1.01"),
+    ("batch_size", 0, "batch_size = .*: must be an integer ≥ 1"),
+    ("tau", 0.0, r"tau = 0.0: must be a finite real number in \(0, 1\]"),
+    ("tau", 1.5, r"tau = 1.5: must be a finite real number in \(0, 1\]"),
+    ("gamma", 1.01, r"gamma = 1.01: must be a finite real number in \(0, 1\]"),
     ("gamma", float("nan"), r"DDPGConfig: gamma = nan: must be a finite real number$"),
     ("noise", "gaussian", "noise must be one of"),
-    ("noise_sigma", -0.1, "noise_sigma must be a finite number ≥ 0, got -0.1"),
+    ("noise_sigma", -0.1, "noise_sigma = -0.1: must be a finite real number ≥ 0"),
     ("noise_sigma", float("inf"), "DDPGConfig: noise_sigma = inf: must be a finite real number$"),
-    ("ou_theta", 0, "ou_theta must be a finite number > 0, got 0"),
-    ("ou_dt", -1.0, "ou_dt must be a finite number > 0, got -1.0"),
+    ("ou_theta", 0, "ou_theta = 0.0: must be a finite real number > 0"),
+    ("ou_dt", -1.0, "ou_dt = -1.0: must be a finite real number > 0"),
     ("hidden", (), "hidden must be a non-empty sequence"),
     ("hidden", "64", "hidden must be a non-empty sequence"),
-    ("hidden", (64, 0), "hidden sizes must be a positive integer"),
+    ("hidden", (64, 0), "hidden sizes = .*: must be an integer ≥ 1"),
 ])
 def test_bad_config_raises_naming_the_field(field, value, match):
     with pytest.raises(ValueError, match=match):
@@ -288,5 +288,5 @@ def test_bad_arguments_raise():
         wider = Drift()
         wider.action_space = gym.spaces.Box(LOW, 2 * HIGH, dtype=np.float32)
         learner.learn(wider, total_steps=5)
-    with pytest.raises(ValueError, match="seed must be a non-negative integer"):
+    with pytest.raises(ValueError, match="seed = .*: must be an integer ≥ 0"):
         DDPG(env, seed=-1)

@@ -330,13 +330,13 @@ def test_every_option_reaches_its_terminal_set_from_its_initiation_set(slip, sam
 def test_bad_input_raises_errors_naming_the_parameter():
     P = free(0.0)
     W = adjacency(FOUR_ROOMS)
-    with pytest.raises(ValueError, match="k must be a positive integer"):
+    with pytest.raises(ValueError, match="k = .*: must be an integer ≥ 1"):
         eigenoptions(P, FOUR_ROOMS, k=0)
     with pytest.raises(ValueError, match="k must be below the number of states"):
         eigenoptions(P, FOUR_ROOMS, k=N)
     with pytest.raises(ValueError, match="gamma must be below 1"):
         eigenoptions(P, FOUR_ROOMS, gamma=1.0)
-    with pytest.raises(ValueError, match="gamma must be a finite number"):
+    with pytest.raises(ValueError, match="gamma = .*: must be a finite real number"):
         eigenpurpose_option(P, W[0], gamma=float("nan"))
     with pytest.raises(ValueError, match="eigenvector e must be"):
         eigenpurpose_option(P, np.zeros(3))
@@ -364,7 +364,7 @@ def test_bad_input_raises_errors_naming_the_parameter():
         empirical_model([Transition.from_rewards(0, 1, [0.0, 0.0], 1, 0.9)], N, 4)
     with pytest.raises(ValueError, match=r"dynamics: actions must be integers in \[0, 4\)"):
         empirical_model([Transition.step(0, 7, 0.0, 1, 0.9)], N, 4)
-    with pytest.raises(ValueError, match="n_states must be a positive integer"):
+    with pytest.raises(ValueError, match="n_states = .*: must be an integer ≥ 1"):
         successor_representation([(0, 1)], 0)
     with pytest.raises(ValueError, match="samples: no samples given"):
         successor_representation([], 3)

@@ -184,15 +184,15 @@ def test_bad_input_raises_naming_the_parameter():
         LinearGaussianModel().fit(S[:3], U[:3], S2[:3])
     with pytest.raises(ValueError, match="rank-deficient"):
         LinearGaussianModel().fit(S, U, S2)                           # nothing excited
-    with pytest.raises(ValueError, match="lam must be a finite number ≥ 0, got -1.0"):
+    with pytest.raises(ValueError, match="lam = -1.0: must be a finite real number ≥ 0"):
         LinearGaussianModel(-1.0)
     with pytest.raises(ValueError, match="bandwidth must be a positive"):
         LocallyWeightedModel(0.0)
     with pytest.raises(ValueError, match="bandwidth must have one value per input dimension"):
         LocallyWeightedModel([1.0, 1.0]).fit(S, U, S2)
-    with pytest.raises(ValueError, match="noise must be a finite number > 0, got 0.0"):
+    with pytest.raises(ValueError, match="noise = 0.0: must be a finite real number > 0"):
         GPModel(noise=0.0)
-    with pytest.raises(ValueError, match="min_noise must be a finite number ≥ 0, got -0.001"):
+    with pytest.raises(ValueError, match="min_noise = -0.001: must be a finite real number ≥ 0"):
         GPModel(min_noise=-1e-3)
     with pytest.raises(ValueError, match="GPModel needs at least 2 transitions"):
         GPModel().fit(S[:1], U[:1], S2[:1])
@@ -201,7 +201,7 @@ def test_bad_input_raises_naming_the_parameter():
     model = LinearGaussianModel().fit(*random_episode().arrays())
     with pytest.raises(ValueError, match=r"actions must have shape \(N, 2\)"):
         model.predict(np.zeros((3, 4)), np.zeros((3, 3)))
-    with pytest.raises(ValueError, match="state_dim must be a positive integer"):
+    with pytest.raises(ValueError, match="state_dim = .*: must be an integer ≥ 1"):
         TransitionBuffer(0, 1)
     with pytest.raises(ValueError, match="transitions must have state size 3"):
         TransitionBuffer(3, 1).add(np.zeros(2), np.zeros(1), np.zeros(2))

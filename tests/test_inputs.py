@@ -133,9 +133,9 @@ def test_batched_grid_refuses_non_integer_actions(actions):
 def test_gamma_must_be_finite_in_zero_one(gamma):
     env = GridWorld()
     obs, _ = env.reset(seed=0)
-    with pytest.raises(ValueError, match=r"gamma must be a finite number in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"gamma = .*: must be a finite real number in \(0, 1\]"):
         run_option(env, obs, Option.primitive(0), gamma, np.random.default_rng(0))
-    with pytest.raises(ValueError, match=r"gamma must be a finite number in \(0, 1\]"):
+    with pytest.raises(ValueError, match=r"gamma = .*: must be a finite real number in \(0, 1\]"):
         OptionsEnv(GridWorld(), [Option.primitive(0)], gamma=gamma)
 
 
@@ -150,7 +150,7 @@ def test_good_gammas_pass_unchanged():
 # ------------------------------------------------------------------ 4. time limits
 @pytest.mark.parametrize("limit", [math.nan, math.inf, "3", True, 2.5, 3.0, 0, -2, np.float64(3.0)])
 def test_bad_time_limit_names_option_and_value(limit):
-    with pytest.raises(ValueError, match=r"option 'walk': time_limit must be a positive integer or None, got"):
+    with pytest.raises(ValueError, match=r"option 'walk': time_limit = .*: must be an integer ≥ 1 or None"):
         Option("walk", lambda obs: 0, time_limit=limit)
 
 

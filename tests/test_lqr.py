@@ -303,7 +303,7 @@ def test_bad_input_raises_naming_the_parameter():
         lqr(np.eye(3), eye, cost, 5)
     with pytest.raises(ValueError, match="B must be finite"):
         lqr(eye, np.full((2, 2), np.nan), cost, 5)
-    with pytest.raises(ValueError, match="horizon must be a positive integer"):
+    with pytest.raises(ValueError, match="horizon = .*: must be an integer ≥ 1"):
         lqr(eye, eye, cost, 0)
     f = linear(eye, eye)
     with pytest.raises(ValueError, match=r"x0 must have shape \(2,\)"):
@@ -328,11 +328,11 @@ def test_bad_input_raises_naming_the_parameter():
         MPCConfig(warm_start=1)
     with pytest.raises(TypeError, match="initial_policy must be callable or None"):
         MPC(f, cost, initial_policy=3)
-    for field, value, match in (("tol", 0, "tol must be a finite number > 0, got 0"),
+    for field, value, match in (("tol", 0, "tol = 0.0: must be a finite real number > 0"),
                                 ("fd_eps", True, r"ILQRConfig: fd_eps = True: must be a finite real number \(got bool\)"),
                                 ("mu_max", np.inf, "ILQRConfig: mu_max = inf: must be a finite real number$"),
-                                ("mu_init", -1.0, "mu_init must be a finite number ≥ 0, got -1.0"),
-                                ("mu_factor", 1.0, "mu_factor must be a finite number > 1, got 1.0"),
+                                ("mu_init", -1.0, "mu_init = -1.0: must be a finite real number ≥ 0"),
+                                ("mu_factor", 1.0, "mu_factor = 1.0: must be a finite real number > 1"),
                                 ("mu_factor", "2", r"ILQRConfig: mu_factor = '2': must be a finite real number \(got str\)")):
         with pytest.raises(ValueError, match=match):
             ILQRConfig(**{field: value})

@@ -345,7 +345,7 @@ def test_episodes_to_level_is_the_first_full_window_whose_mean_reaches_the_level
     assert episodes_to_level(returns, -750, window=3) == 6                # mean(−700, −900, −600) = −733
     assert episodes_to_level(returns, -500, window=2) == float("inf")
     assert episodes_to_level(returns[:1], -1000, window=2) == float("inf")  # no full window yet
-    with pytest.raises(ValueError, match="window must be a positive integer, got 0"):
+    with pytest.raises(ValueError, match="window = 0: must be an integer ≥ 1"):
         episodes_to_level(returns, -800, window=0)
     with pytest.raises(ValueError, match="method must be one of .* got 'SARSA'"):
         make_learner("SARSA", SmallMDP(), 0)

@@ -184,7 +184,7 @@ def test_initiation_mask_and_tabular_validation():
 def test_check_positive_refuses_what_is_not_a_finite_positive_real(bad):
     from options.core.checks import check_positive
 
-    with pytest.raises(ValueError, match=r"^lr must be a finite number > 0, got "):
+    with pytest.raises(ValueError, match=r"^lr = .*: must be a finite real number > 0"):
         check_positive(bad, "lr")
 
 
@@ -193,7 +193,7 @@ def test_check_positive_returns_a_float_and_admits_zero_only_when_asked():
 
     assert check_positive(np.float32(0.5), "lr") == 0.5 and type(check_positive(3, "lr")) is float
     assert check_positive(0, "penalty", allow_zero=True) == 0.0
-    with pytest.raises(ValueError, match="penalty must be a finite number ≥ 0, got -1"):
+    with pytest.raises(ValueError, match="penalty = -1: must be a finite real number ≥ 0"):
         check_positive(-1, "penalty", allow_zero=True)
 
 
@@ -201,7 +201,7 @@ def test_check_positive_returns_a_float_and_admits_zero_only_when_asked():
 def test_check_natural_refuses_what_is_not_a_non_negative_integer(bad):
     from options.core.checks import check_natural
 
-    with pytest.raises(ValueError, match=r"^seed must be a non-negative integer, got "):
+    with pytest.raises(ValueError, match=r"^seed = .*: must be an integer ≥ 0"):
         check_natural(bad, "seed")
 
 
@@ -210,5 +210,5 @@ def test_check_natural_returns_an_int_and_none_only_when_optional():
 
     assert check_natural(0, "seed") == 0 and type(check_natural(np.int64(7), "seed")) is int
     assert check_natural(None, "seed", optional=True) is None
-    with pytest.raises(ValueError, match="seed must be a non-negative integer or None, got -2"):
+    with pytest.raises(ValueError, match="seed = -2: must be an integer ≥ 0 or None"):
         check_natural(-2, "seed", optional=True)

@@ -287,10 +287,10 @@ def test_a_step_budget_is_exact_and_cuts_the_last_episode(case):
 
 @pytest.mark.parametrize("kwargs, match", [
     ({}, "total_steps or total_episodes"),
-    ({"total_steps": 0}, "total_steps must be a positive integer"),
-    ({"total_episodes": -5}, "total_episodes must be a positive integer"),
-    ({"total_episodes": 2.5}, "total_episodes must be a positive integer"),
-    ({"total_steps": True}, "total_steps must be a positive integer"),
+    ({"total_steps": 0}, "total_steps = .*: must be an integer ≥ 1"),
+    ({"total_episodes": -5}, "total_episodes = .*: must be an integer ≥ 1"),
+    ({"total_episodes": 2.5}, "total_episodes = .*: must be an integer ≥ 1"),
+    ({"total_steps": True}, "total_steps = .*: must be an integer ≥ 1"),
 ])
 def test_bad_budgets_are_refused_by_every_learner(case, kwargs, match):
     name, c = case

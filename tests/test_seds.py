@@ -270,14 +270,14 @@ def test_bad_demonstrations_raise_naming_the_parameter():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"n_dims": 0}, "n_dims must be a positive integer, got 0"),
-    ({"n_components": 2.0}, "n_components must be a positive integer, got 2.0"),
-    ({"margin": -1.0}, "margin must be a finite number > 0, got -1.0"),
-    ({"action_scale": float("inf")}, "action_scale must be a finite number > 0, got inf"),
-    ({"speed_gain": 0}, "speed_gain must be a finite number > 0, got 0"),
-    ({"reg_covar": True}, "reg_covar must be a finite number > 0, got True"),
-    ({"seed": -1}, "seed must be a non-negative integer, got -1"),
-    ({"ridge": -0.1}, "ridge must be a finite number ≥ 0, got -0.1"),
+    ({"n_dims": 0}, "n_dims = 0: must be an integer ≥ 1"),
+    ({"n_components": 2.0}, "n_components = 2.0: must be an integer ≥ 1"),
+    ({"margin": -1.0}, "margin = -1.0: must be a finite real number > 0"),
+    ({"action_scale": float("inf")}, "action_scale = inf: must be a finite real number > 0"),
+    ({"speed_gain": 0}, "speed_gain = 0: must be a finite real number > 0"),
+    ({"reg_covar": True}, "reg_covar = True: must be a finite real number > 0"),
+    ({"seed": -1}, "seed = -1: must be an integer ≥ 0"),
+    ({"ridge": -0.1}, "ridge = -0.1: must be a finite real number ≥ 0"),
     ({"attractor": (np.nan, 0.0)}, "attractor must be finite"),
 ])
 def test_bad_settings_raise_naming_the_parameter(kwargs, match):

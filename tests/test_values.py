@@ -444,10 +444,10 @@ def test_load_errors(tmp_path):
 
 
 @pytest.mark.parametrize("make, match", [
-    (lambda: TD0(Tabular(3), alpha=-0.1), "alpha must be a finite number > 0, got -0.1"),
-    (lambda: TD0(Tabular(3), alpha=0.0), "alpha must be"),
+    (lambda: TD0(Tabular(3), alpha=-0.1), "alpha = -0.1: must be a finite real number > 0"),
+    (lambda: TD0(Tabular(3), alpha=0.0), "alpha = .*: must be a finite real number > 0"),
     (lambda: NStepTD(Tabular(3), n=2, alpha=float("nan")), "NStepTDConfig: alpha = nan: must be a finite real number"),
-    (lambda: MonteCarlo(Tabular(3), alpha=-1.0), "alpha must be"),
+    (lambda: MonteCarlo(Tabular(3), alpha=-1.0), "alpha = .*: must be a finite real number > 0"),
     (lambda: MonteCarlo(Linear(one_hot(3), 3)), r"alpha=None\) need a Tabular"),
     (lambda: TDLambda(Tabular(3), lam=-0.1, alpha=0.1), r"lam must be in \[0, 1\], got -0.1"),
     (lambda: TDLambda(Tabular(3), lam=1.5, alpha=0.1), r"lam must be in \[0, 1\], got 1.5"),
@@ -455,8 +455,8 @@ def test_load_errors(tmp_path):
      "traces must be 'accumulating' or 'replacing', got 'dutch'"),
     (lambda: NStepTD(Tabular(3), n=0, alpha=0.1), "n must be an integer >= 1, got 0"),
     (lambda: NStepTD(Tabular(3), n=2.5, alpha=0.1), "NStepTDConfig: n = 2.5: must be an integer \\(got float\\)"),
-    (lambda: Tabular(0), "n_states must be a positive integer"),
-    (lambda: Linear(one_hot(3), 0), "n_features must be a positive integer"),
+    (lambda: Tabular(0), r"Tabular: n_states = 0: must be an integer in \[1, 134217728\]"),
+    (lambda: Linear(one_hot(3), 0), r"Linear: n_features = 0: must be an integer in \[1, 134217728\]"),
     (lambda: Linear("features", 3), "features must be a callable"),
     (lambda: TD0(np.zeros(3), alpha=0.1), "representation must be a Tabular or Linear"),
 ])

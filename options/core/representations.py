@@ -24,6 +24,8 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import LIMITS, check, integer
+
 from . import checkpoint
 
 __all__ = ["ObservationError", "Representation", "Tabular", "Linear", "representation_from"]
@@ -100,8 +102,7 @@ class Tabular(Representation):
     """One value per state: ``obs`` is an integer index in ``[0, n_states)``; ``v(s) = w[s]``."""
 
     def __init__(self, n_states: int, initial: float = 0.0):
-        if isinstance(n_states, bool) or not isinstance(n_states, (int, np.integer)) or n_states < 1:
-            raise ValueError(f"Tabular: n_states must be a positive integer, got {n_states!r}")
+        n_states = check(n_states, integer(ge=1, le=LIMITS["table"]), "n_states", "Tabular")
         if not math.isfinite(float(initial)):
             raise ValueError(f"Tabular: initial value must be finite, got {initial!r}")
         self.n_states = int(n_states)
@@ -166,8 +167,7 @@ class Linear(Representation):
                  weights: np.ndarray | None = None):
         if not callable(features):
             raise ValueError(f"Linear: features must be a callable obs -> vector, got {features!r}")
-        if isinstance(n_features, bool) or not isinstance(n_features, (int, np.integer)) or n_features < 1:
-            raise ValueError(f"Linear: n_features must be a positive integer, got {n_features!r}")
+        n_features = check(n_features, integer(ge=1, le=LIMITS["table"]), "n_features", "Linear")
         self.features = features
         self.n_features = int(n_features)
         self.weights = np.zeros(self.n_features)

@@ -45,8 +45,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from . import checkpoint
 from worlds.validation import declare_fields
+
+from . import checkpoint
 from .checks import check_positive
 from .saveable import Checkpointable
 from .representations import Linear, ObservationError, Representation, Tabular, representation_from

@@ -11,10 +11,9 @@ used by :mod:`options.critic.theory`); both learners take the running option
 from __future__ import annotations
 
 import math
-import numbers
 from typing import Any
 
-from ..core.checks import check_count
+from ..core.checks import check_count, check_positive
 
 __all__ = ["check_shared", "check_option", "check_deliberation_cost"]
 
@@ -28,8 +27,7 @@ def check_shared(cfg: Any) -> None:
         raise ValueError(f"gamma must lie in [0, 1], got {cfg.gamma!r}")
     if not 0.0 <= cfg.epsilon <= 1.0:
         raise ValueError(f"epsilon must lie in [0, 1], got {cfg.epsilon!r}")
-    if not (math.isfinite(cfg.temperature) and cfg.temperature > 0.0):
-        raise ValueError(f"temperature must be a finite number > 0, got {cfg.temperature!r}")
+    check_positive(cfg.temperature, "temperature")
     if not math.isfinite(cfg.termination_reg):
         raise ValueError(f"termination_reg must be finite, got {cfg.termination_reg!r}")
     cfg.deliberation_cost = check_deliberation_cost(cfg.deliberation_cost)
@@ -37,10 +35,7 @@ def check_shared(cfg: Any) -> None:
 
 def check_deliberation_cost(value: Any) -> float:
     """``value`` as a float if it is a finite number ``≥ 0``, else ``ValueError`` naming ``deliberation_cost``."""
-    eta = float(value) if isinstance(value, numbers.Real) and not isinstance(value, bool) else math.nan
-    if not (math.isfinite(eta) and eta >= 0.0):
-        raise ValueError(f"deliberation_cost must be a finite number ≥ 0, got {value!r}")
-    return eta
+    return check_positive(value, "deliberation_cost", allow_zero=True)
 
 
 def check_option(state: Any, m: int) -> None:

@@ -42,11 +42,13 @@ import numpy as np
 import torch
 from torch import nn
 
+from worlds.validation import declare_fields
+
 from ..core import checkpoint
+from ..core.checks import check_positive
 from ..core.protocol import (Budget, Callback, Learner, check_mask, episode_stats, load_optimizer_state,
                              optimizer_state)
 from ..core.transition import Transition
-from worlds.validation import declare_fields
 from .checks import check_option, check_shared
 from .theory import boltzmann
 
@@ -76,8 +78,7 @@ class TorchOptionCriticConfig:
         self.hidden = tuple(int(h) for h in self.hidden)
         if any(h < 1 for h in self.hidden):
             raise ValueError(f"hidden layer sizes must be positive, got {self.hidden!r}")
-        if not (math.isfinite(self.lr) and self.lr > 0):
-            raise ValueError(f"lr must be a finite number > 0, got {self.lr!r}")
+        check_positive(self.lr, "lr")
         for name in ("termination_reg", "entropy_reg"):
             if not math.isfinite(getattr(self, name)):
                 raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")

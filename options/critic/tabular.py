@@ -57,10 +57,12 @@ from typing import Any, Literal
 
 import numpy as np
 
+from worlds.validation import declare_fields
+
 from ..core import checkpoint
+from ..core.checks import check_positive
 from ..core.protocol import Budget, Callback, Learner, episode_stats
 from ..core.protocol import check_mask
-from worlds.validation import declare_fields
 from .checks import check_option, check_shared
 from .theory import boltzmann, sigmoid, start_distribution
 
@@ -103,9 +105,7 @@ class OptionCriticConfig:
     def __post_init__(self):
         check_shared(self)
         for name in ("lr_critic", "lr_intra", "lr_term"):
-            value = getattr(self, name)
-            if not (math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a finite number ≥ 0, got {value!r}")
+            check_positive(getattr(self, name), name, allow_zero=True)
         if self.v_omega not in ("max", "policy"):
             raise ValueError(f"v_omega must be 'max' or 'policy', got {self.v_omega!r}")
 

@@ -57,6 +57,7 @@ from .pendulum_natural import METHODS as NATURAL_METHODS
 from .pendulum_natural import pendulum_nac_vs_reinforce
 from skillworks.tasks.hallway.seds import SedsHallwayConfig
 from skillworks.tasks.hallway.seds import run as run_seds
+from options.core.checks import check_count
 
 SEEDS = (1, 2, 3, 4, 5)
 
@@ -152,8 +153,7 @@ def criterion_episode(lengths: Sequence[float], window: int = 100, threshold: fl
     reaches the reward threshold 475).  Window sums are compared with ``threshold·window``
     (exact for integer lengths).
     """
-    if isinstance(window, bool) or not isinstance(window, (int, np.integer)) or window < 1:
-        raise ValueError(f"window must be a positive integer, got {window!r}")
+    window = check_count(window, "window", optional=False)
     x = np.asarray(lengths, dtype=float)
     if x.ndim != 1:
         raise ValueError(f"lengths must be a flat sequence, got shape {x.shape}")

@@ -54,6 +54,8 @@ from typing import Literal
 import numpy as np
 from tqdm.auto import tqdm
 
+from worlds.validation import check, choice
+
 from options.critic import OptionCriticConfig, TabularOptionCritic, mean_floor
 from options.critic.checks import check_deliberation_cost
 from options.env import OptionsEnv
@@ -61,7 +63,6 @@ from options.learners import SARSA
 from options.option import Option
 from worlds.grid import GridWorld
 from worlds.grid_model import DYNAMICS
-from worlds.validation import check, choice
 from worlds.layout import Layout
 from worlds.layouts import FOUR_ROOMS, G1, G2
 

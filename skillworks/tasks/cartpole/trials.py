@@ -32,6 +32,7 @@ import numpy as np
 import torch
 
 from worlds.validation import declare_fields
+
 from options.core.checks import check_count, check_positive
 from skills.dynamics import GPModel, TransitionBuffer
 from skills.lqr import ILQRConfig, QuadraticCost, ilqr

@@ -30,6 +30,7 @@ from options.smdp import OptionLearner
 from options.core.transition import Transition
 
 from .order import KINDS, encode_order_state, decode_order_state, dish_option
+from options.core.checks import check_count
 
 __all__ = ["RankPosterior", "OrderModel", "order_model_env"]
 
@@ -216,9 +217,8 @@ class OrderModel(gym.Env):
         if not isinstance(task, KitchenTask):
             raise TypeError(f"task must be a worlds.kitchen_tasks.KitchenTask, got {type(task).__name__}")
         self.task, n = task, task.n_dishes
-        self.max_episode_steps = 8 * n if max_episode_steps is None else int(max_episode_steps)
-        if self.max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be a positive integer, got {max_episode_steps!r}")
+        self.max_episode_steps = 8 * n if max_episode_steps is None else check_count(max_episode_steps,
+                                                                                    "max_episode_steps", False)
         self.n_states = (2 * n + 1) * 3 ** n * 2 ** n
         self.observation_space = spaces.MultiDiscrete([self.n_states, 2])
         self.action_space = spaces.Discrete(4 * n)

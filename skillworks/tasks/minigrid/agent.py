@@ -27,6 +27,7 @@ import numpy as np
 from tqdm import tqdm
 
 from worlds.validation import declare_fields
+
 from options.core.checks import check_count
 from options.env import OptionsEnv
 from options.learners import QLearning

@@ -38,6 +38,7 @@ from tqdm import tqdm
 from minigrid.core.actions import Actions
 from minigrid.core.constants import DIR_TO_VEC
 from worlds.validation import declare_fields
+
 from options.core.transition import Transition
 from options.learners import QLearning
 

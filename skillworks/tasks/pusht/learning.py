@@ -29,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from worlds.validation import declare_fields
+
 from options.core.checks import check_count, check_natural
 from options.smdp import run_decisions
 

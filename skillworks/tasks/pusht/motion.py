@@ -31,6 +31,7 @@ import numpy as np
 from scipy.sparse.csgraph import dijkstra
 
 from worlds.validation import declare_fields
+
 from options.core.checks import check_count, check_positive
 
 from .world import BlockShape, to_block, to_world
