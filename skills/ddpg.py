@@ -58,7 +58,7 @@ import torch
 from gymnasium import spaces
 from torch import nn
 
-from worlds.validation import declare_fields
+from worlds.validation import LIMITS, check_table, declare, declare_fields, integer
 
 from options.core import checkpoint
 from options.core.protocol import Budget, Callback, Learner, load_optimizer_state, optimizer_state
@@ -116,10 +116,11 @@ class ReplayBuffer:
 
     KEYS = ("obs", "actions", "rewards", "next_obs", "terminated")
 
+    @declare(capacity=integer(ge=1, le=LIMITS["table"]), obs_dim=integer(ge=1, le=LIMITS["width"]),
+             act_dim=integer(ge=1, le=LIMITS["width"]))
     def __init__(self, capacity: int, obs_dim: int, act_dim: int):
-        self.capacity = check_count(capacity, "capacity", optional=False)
-        self.obs_dim = check_count(obs_dim, "obs_dim", optional=False)
-        self.act_dim = check_count(act_dim, "act_dim", optional=False)
+        check_table(capacity, 2 * obs_dim + act_dim + 2, "ReplayBuffer")
+        self.capacity, self.obs_dim, self.act_dim = capacity, obs_dim, act_dim
         self.obs = np.zeros((self.capacity, self.obs_dim), np.float32)
         self.actions = np.zeros((self.capacity, self.act_dim), np.float32)
         self.rewards = np.zeros(self.capacity, np.float32)

@@ -60,6 +60,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from worlds.validation import LIMITS, choice, declare, flag, integer, optional, real
+
 from .base import Skill
 from .dmp_coupling import Coupling, ObstacleAvoidance
 from .dmp_imitation import check_demo, ridge_fit
@@ -97,22 +99,16 @@ class DMP(Skill):
     kind: ClassVar[str] = "dmp"
     version: ClassVar[int] = 1
 
+    @declare(n_dims=integer(ge=1, le=LIMITS["width"]), n_basis=integer(ge=2, le=10_000), alpha=real(gt=0),
+             beta=optional(real(gt=0)), s_end=real(gt=0, lt=1), kp=real(), kd=real(), feedforward=real(),
+             control=choice("force", "velocity"), action_scale=real(gt=0), action_limit=optional(real(gt=0)),
+             goal_scaling=flag(), floor=optional(real(gt=0)))
     def __init__(self, n_dims: int, n_basis: int = 50, duration: float = 1.0, dt: float = 0.01,
                  alpha: float = 25.0, beta: float | None = None, s_end: float = 0.01,
                  start: Any = 0.0, goal: Any = 1.0, start_velocity: Any = 0.0,
                  kp: float = 400.0, kd: float = 40.0, feedforward: float = 1.0, control: str = "force",
                  action_scale: float = 1.0, action_limit: float | None = None, goal_scaling: bool = False,
                  amplitude: Any = None, floor: float | None = None) -> None:
-        if not (isinstance(n_dims, (int, np.integer)) and n_dims >= 1):
-            raise DMPError(f"n_dims must be a positive integer, got {n_dims!r}")
-        if not (isinstance(n_basis, (int, np.integer)) and n_basis >= 2):
-            raise DMPError(f"n_basis must be an integer >= 2, got {n_basis!r}")
-        if not alpha > 0:
-            raise DMPError(f"alpha must be positive, got {alpha}")
-        if beta is not None and not beta > 0:
-            raise DMPError(f"beta must be positive, got {beta}")
-        if not 0.0 < s_end < 1.0:
-            raise DMPError(f"s_end must lie in (0, 1), got {s_end}")
         self.n_dims = int(n_dims)
         self.n_basis = int(n_basis)
         self.alpha = float(alpha)
@@ -126,13 +122,7 @@ class DMP(Skill):
         self.start = start
         self.goal = goal
         self.start_velocity = start_velocity
-        if control not in ("force", "velocity"):
-            raise DMPError(f"control must be 'force' or 'velocity', got {control!r}")
-        if not (np.isfinite(action_scale) and action_scale > 0):
-            raise DMPError(f"action_scale must be positive and finite, got {action_scale}")
         self.kp, self.kd, self.feedforward = float(kp), float(kd), float(feedforward)
-        if action_limit is not None and not action_limit > 0:
-            raise DMPError(f"action_limit must be positive or None, got {action_limit}")
         self.control, self.action_scale = control, float(action_scale)
         self.action_limit = None if action_limit is None else float(action_limit)
         self.goal_scaling = bool(goal_scaling)

@@ -33,6 +33,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from worlds.validation import LIMITS, check_table, declare, integer, optional, real
+
 from options.core.checks import check_count, check_positive
 
 
@@ -76,11 +78,12 @@ def _penalty(p: int, lam: float) -> np.ndarray:
 class TransitionBuffer:
     """A numpy store of transitions ``(s, a, s')`` that grows without bound (capacity doubles when full)."""
 
+    @declare(state_dim=integer(ge=1, le=LIMITS["width"]), action_dim=integer(ge=1, le=LIMITS["width"]),
+             capacity=integer(ge=1, le=LIMITS["table"]))
     def __init__(self, state_dim: int, action_dim: int, capacity: int = 256):
-        self.state_dim = check_count(state_dim, "state_dim", optional=False)
-        self.action_dim = check_count(action_dim, "action_dim", optional=False)
-        cap = check_count(capacity, "capacity", optional=False)
-        self._rows = np.zeros((cap, 2 * self.state_dim + self.action_dim))
+        check_table(capacity, 2 * state_dim + action_dim, "TransitionBuffer")
+        self.state_dim, self.action_dim = state_dim, action_dim
+        self._rows = np.zeros((capacity, 2 * state_dim + action_dim))
         self._n = 0
 
     def __len__(self) -> int:
@@ -224,6 +227,8 @@ class GPModel(_Model):
     standardised per dimension first.
     """
 
+    @declare(noise=optional(real(gt=0)), iterations=integer(ge=0, le=LIMITS["size"]), min_noise=real(ge=0),
+             jitter=real(ge=0))
     def __init__(self, noise: float | None = None, iterations: int = 50, min_noise: float = 1e-6,
                  jitter: float = 1e-10):
         self.noise = None if noise is None else check_positive(noise, "noise")

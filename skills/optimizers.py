@@ -42,6 +42,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
+from worlds.validation import LIMITS, Pair, choice, declare, integer, optional, real
+
 
 def _vector(value, d: int, name: str) -> np.ndarray:
     v = np.broadcast_to(np.asarray(value, dtype=float), (d,)).copy()
@@ -104,6 +106,8 @@ class LectureES(Optimizer):
     ``var ← mean over the λ elites of (x − μ_old)²`` and ``μ ← mean(elites)``.
     """
 
+    @declare(Pair("n_elite", "popsize"), popsize=integer(ge=1, le=LIMITS["size"]), n_elite=integer(ge=1),
+             form=choice("slide", "sigma"), seed=optional(integer(ge=0)))
     def __init__(self, x0, sigma=1.0, popsize: int = 20, n_elite: int = 5, form: str = "slide",
                  seed: int | None = None):
         super().__init__(x0, seed)
@@ -141,6 +145,8 @@ class LectureES(Optimizer):
 class CEM(Optimizer):
     """Cross-entropy method with smoothing ``alpha`` and extra noise ``extra_std`` (times ``decay`` per iteration)."""
 
+    @declare(popsize=integer(ge=1, le=LIMITS["size"]), n_elite=optional(integer(ge=1)), alpha=real(gt=0, le=1),
+             decay=real(ge=0, le=1), seed=optional(integer(ge=0)))
     def __init__(self, x0, sigma=1.0, popsize: int = 20, n_elite: int | None = None, alpha: float = 1.0,
                  extra_std=0.0, decay: float = 0.9, seed: int | None = None):
         super().__init__(x0, seed)
@@ -177,6 +183,7 @@ class OnePlusOneES(Optimizer):
     The first ask evaluates ``x0`` itself.  ``scale`` is the per-parameter shape ``s``.
     """
 
+    @declare(sigma=real(gt=0), seed=optional(integer(ge=0)))
     def __init__(self, x0, sigma: float = 1.0, scale=1.0, seed: int | None = None):
         super().__init__(x0, seed)
         if not (sigma > 0 and math.isfinite(sigma)):

@@ -35,6 +35,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from worlds.validation import LIMITS, choice, declare, integer, optional, real, sizes
+
 from options.core.protocol import check_mask
 
 from .base import Skill
@@ -305,6 +307,8 @@ class MLPPolicy(_Categorical):
     kind = "mlp_policy"
     version = 1
 
+    @declare(obs_dim=integer(ge=1, le=LIMITS["width"]), n_actions=integer(ge=1, le=LIMITS["width"]),
+             hidden=sizes(le=LIMITS["width"]), activation=choice("tanh", "relu"), seed=optional(integer(ge=0)))
     def __init__(self, obs_dim: int, n_actions: int, hidden: Sequence[int] = (32,), activation: str = "tanh",
                  seed: int | None = None):
         super().__init__(seed)
@@ -370,6 +374,9 @@ class GaussianPolicy(TorchPolicy):
     kind = "gaussian_policy"
     version = 1
 
+    @declare(obs_dim=integer(ge=1, le=LIMITS["width"]), act_dim=integer(ge=1, le=LIMITS["width"]),
+             hidden=sizes(le=LIMITS["width"]), log_std=real(), activation=choice("tanh", "relu"),
+             seed=optional(integer(ge=0)))
     def __init__(self, obs_dim: int, act_dim: int, hidden: Sequence[int] = (32,), log_std: float = 0.0,
                  activation: str = "tanh", seed: int | None = None):
         super().__init__(seed)

@@ -354,9 +354,9 @@ def test_bad_input_raises_specific_errors():
         dmp.duration = 0.0
     with pytest.raises(ValueError, match="has 20 parameters"):
         dmp.set_params(np.zeros(19))
-    with pytest.raises(DMPError, match="n_basis"):
+    with pytest.raises(ValueError, match=r"DMP: n_basis = 1: must be an integer in \[2, 10000\]"):
         DMP(2, 1)
-    with pytest.raises(DMPError, match="control must be"):
+    with pytest.raises(ValueError, match="DMP: control = 'torque': must be one of 'force', 'velocity'"):
         DMP(2, 10, control="torque")
     with pytest.raises(DMPError, match="observation must hold position and velocity"):
         dmp.act(np.zeros(3))

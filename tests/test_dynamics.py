@@ -201,7 +201,7 @@ def test_bad_input_raises_naming_the_parameter():
     model = LinearGaussianModel().fit(*random_episode().arrays())
     with pytest.raises(ValueError, match=r"actions must have shape \(N, 2\)"):
         model.predict(np.zeros((3, 4)), np.zeros((3, 3)))
-    with pytest.raises(ValueError, match="state_dim = .*: must be an integer ≥ 1"):
+    with pytest.raises(ValueError, match=r"TransitionBuffer: state_dim = 0: must be an integer in \[1, 4096\]"):
         TransitionBuffer(0, 1)
     with pytest.raises(ValueError, match="transitions must have state size 3"):
         TransitionBuffer(3, 1).add(np.zeros(2), np.zeros(1), np.zeros(2))

@@ -44,7 +44,7 @@ from typing import Annotated, Any, Literal, TypeVar, Union, get_args, get_origin
 import numpy as np
 from pydantic import Field, Strict, TypeAdapter, ValidationError
 
-__all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "choice", "optional", "flag", "Pair",
+__all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "sizes", "choice", "optional", "flag", "Pair",
            "declare", "declare_fields", "check", "check_fields", "check_options", "field_specs", "check_folder",
            "describe", "declarations", "limits_table", "LIMITS", "check_table", "max_workers"]
 
@@ -58,11 +58,12 @@ LIMITS: dict[str, int] = {
     "horizon": 1 << 30,
     "size": 1 << 20,
     "table": 1 << 27,
+    "width": 4096,
 }
 """The documented upper bound of each kind of size-like parameter, checked before any allocation:
 physics substeps per step; environments of a batched world; free cells of a layout (4096 × 4096);
-bootstrap repetitions; an episode's step limit; any other size (hidden units, basis functions); the entries of
-a table of values (rows × columns: 1 GiB of float64)."""
+bootstrap repetitions; an episode's step limit; any other size (basis functions, dimensions); the entries of
+a table of values or a buffer (rows × columns: 1 GiB of float64); a network layer's width."""
 
 
 def check_table(rows: int, columns: int, owner: str = "") -> None:
@@ -94,9 +95,16 @@ def integer(*, ge: int | None = None, le: int | None = None) -> Any:
     return Annotated[int, Strict(), Field(ge=ge, le=le)]
 
 
+def sizes(*, le: int, max_length: int = 16) -> Any:
+    """A sequence (tuple or list, not a string) of at most ``max_length`` integers in ``[1, le]``, given back as a
+    tuple: layer widths, say."""
+    return Annotated[tuple[integer(ge=1, le=le), ...], Field(max_length=max_length)]
+
+
 def choice(*options: str) -> Any:
-    """One of the strings ``options``."""
-    return Literal[options]
+    """One of the strings ``options`` (listed sorted: ``typing.Literal`` treats two orders as one type, so
+    the words must not depend on which was declared first)."""
+    return Literal[tuple(sorted(options))]
 
 
 def optional(spec: Any) -> Any:
@@ -166,6 +174,10 @@ def _bound(schema: dict[str, Any]) -> str:
 def describe(spec: Any) -> str:
     """What ``spec`` allows, in words, from its JSON schema: ``"a finite real number in [0, 1)"``, ``"… or None"``."""
     schema = _adapter(spec).json_schema()
+    if schema.get("type") == "array":
+        items = _bound(schema["items"]).replace("an integer", "integers").replace("a finite real number",
+                                                                                "finite real numbers")
+        return f"a sequence of at most {schema.get('maxItems', 'any number of')} {items}"
     parts = schema.get("anyOf", [schema])
     words = [_bound(p) for p in parts if p.get("type") != "null"]
     if len(words) < len(parts):
@@ -174,7 +186,7 @@ def describe(spec: Any) -> str:
 
 
 _TYPE_ERRORS = {"float_type", "int_type", "bool_type", "literal_error", "none_required", "is_instance_of",
-                "string_type"}
+                "string_type", "tuple_type"}
 
 
 def check(value: Any, spec: Any, name: str, owner: str = "") -> Any:
