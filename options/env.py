@@ -100,9 +100,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from worlds.validation import LIMITS, choice, declare, integer, optional, real
+
 from .execution import DEFAULT_MAX_OPTION_STEPS, run_option
 from .option import Option, initiation_masks
-from .core.checks import check_count, check_gamma
+from .core.checks import check_count
 from .core.transition import Transition
 
 __all__ = ["OptionsEnv"]
@@ -111,6 +113,10 @@ __all__ = ["OptionsEnv"]
 class OptionsEnv(gym.Env):
     """World + options → SMDP env with action masks (see the module docstring for the full reference)."""
 
+    @declare(gamma=real(gt=0, le=1), reward=choice("discounted", "sum"), invalid_action=choice("ignore", "raise"),
+             invalid_penalty=real(), max_decisions=optional(integer(ge=1, le=LIMITS["horizon"])),
+             max_steps=optional(integer(ge=1, le=LIMITS["horizon"])),
+             max_option_steps=optional(integer(ge=1, le=LIMITS["horizon"])))
     def __init__(self, env: gym.Env, options: Sequence[Option], gamma: float = 0.99,
                  observation: Callable[[Any], Any] | None = None, reward: str = "discounted",
                  invalid_action: str = "ignore", invalid_penalty: float = 0.0,
@@ -121,14 +127,6 @@ class OptionsEnv(gym.Env):
         for i, o in enumerate(options):
             if not isinstance(o, Option):
                 raise TypeError(f"options[{i}] is a {type(o).__name__}, not an options.Option")
-        gamma = check_gamma(gamma)
-        if reward not in ("discounted", "sum"):
-            raise ValueError(f"reward must be 'discounted' or 'sum', got {reward!r}")
-        if invalid_action not in ("ignore", "raise"):
-            raise ValueError(f"invalid_action must be 'ignore' or 'raise', got {invalid_action!r}")
-        max_decisions = check_count(max_decisions, "max_decisions")
-        max_steps = check_count(max_steps, "max_steps")
-        max_option_steps = check_count(max_option_steps, "max_option_steps")
         if interruption is not None and not callable(getattr(interruption, "hook", None)):
             raise TypeError("interruption must have hook(option_index) -> (obs -> bool), e.g. an InterruptionRule")
         if observation is not None and not hasattr(observation, "observation_space"):

@@ -58,7 +58,7 @@ from typing import Any
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import declare_fields
+from worlds.validation import LIMITS, check_table, declare, declare_fields, integer, optional, real
 
 from .core import checkpoint
 from .learners import EpsilonGreedy, greedy
@@ -155,10 +155,11 @@ def option_tables(options: Sequence[Option], n_actions: int, n_states: int | Non
 class RandomBehaviour:
     """Uniformly random primitive actions, ``μ(a|s) = 1 / n_actions``; draws them in blocks from ``rng``."""
 
+    @declare(n_actions=integer(ge=1, le=LIMITS["size"]), block=integer(ge=1, le=LIMITS["size"]))
     def __init__(self, n_actions: int, block: int = 4096):
-        self.n_actions = int(n_actions)
+        self.n_actions = n_actions
         self.probability = 1.0 / self.n_actions
-        self._block = int(block)
+        self._block = block
         self._buffer: list[int] = []
         self._rng: np.random.Generator | None = None
 
@@ -302,14 +303,16 @@ class IntraOptionQLearning(_IntraBase, OptionLearner):
     kind = "learner.intra_option_q"
     version = 2
 
+    @declare(n_actions=integer(ge=1, le=LIMITS["size"]), alpha=real(gt=0), power=real(ge=0),
+             seed=optional(integer(ge=0)), n_states=optional(integer(ge=1, le=LIMITS["table"])), epsilon=real(ge=0, le=1),
+             initial=real())
     def __init__(self, options: Sequence[Option], n_actions: int, alpha: float = 0.1,
                  power: float = 0.0, epsilon: float = 0.1, initial: float = 0.0, seed: int | None = None,
                  n_states: int | None = None):
         self._init_protocol(seed)
         super().__init__(options, n_actions, StepSize(alpha, power), n_states)
-        self.config = IntraOptionConfig(int(n_actions), float(alpha), float(power), float(epsilon),
-                                        float(initial), seed, self.n_states)
-        self.q = np.full((self.n_states, self.n_options), float(initial))
+        self.config = IntraOptionConfig(n_actions, alpha, power, epsilon, initial, seed, self.n_states)
+        self.q = np.full((self.n_states, self.n_options), initial)
         self.selection = EpsilonGreedy(epsilon)
 
     def update(self, t: Transition, behaviour_prob: float | None = None) -> None:
@@ -386,10 +389,13 @@ class IntraOptionQLearning(_IntraBase, OptionLearner):
 class IntraOptionModelLearner(_IntraBase):
     """Intra-option learning of ``r̂_o`` and ``p̂_o`` from primitive steps (module docstring)."""
 
+    @declare(n_actions=integer(ge=1, le=LIMITS["size"]), alpha=real(gt=0), power=real(ge=0),
+             seed=optional(integer(ge=0)), n_states=optional(integer(ge=1, le=LIMITS["table"])))
     def __init__(self, options: Sequence[Option], n_actions: int, alpha: float = 0.1,
                  power: float = 0.0, seed: int | None = None, n_states: int | None = None):
         self.rng = np.random.default_rng(seed)
         super().__init__(options, n_actions, StepSize(alpha, power), n_states)
+        check_table(self.n_options * self.n_states, self.n_states, "IntraOptionModelLearner")  # the model M
         self.R = np.zeros((self.n_options, self.n_states))
         self.M = np.zeros((self.n_options, self.n_states, self.n_states))
 
@@ -432,10 +438,13 @@ class SMDPModelLearner:
         names: the options' names (default ``"option 0"``, ``"option 1"``, ...).
     """
 
+    @declare(n_states=integer(ge=1, le=LIMITS["table"]), n_options=integer(ge=1, le=LIMITS["size"]),
+             alpha=real(gt=0), power=real(ge=0))
     def __init__(self, n_states: int, n_options: int, init: np.ndarray | None = None,
                  alpha: float = 1.0, power: float = 1.0, names: Sequence[str] | None = None):
+        check_table(n_options * n_states, n_states, "SMDPModelLearner")  # the model M
         self.step_size = StepSize(alpha, power)
-        self.n_states, self.n_options = int(n_states), int(n_options)
+        self.n_states, self.n_options = n_states, n_options
         self.init = np.ones((n_options, n_states), bool) if init is None else np.asarray(init, bool).copy()
         if self.init.shape != (n_options, n_states):
             raise ValueError(f"init has shape {self.init.shape}, expected ({n_options}, {n_states})")

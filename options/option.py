@@ -218,6 +218,9 @@ class TabularOption(Option):
             return self.pi
         probs = np.zeros((self.n_states, n_actions))
         ok = self.actions >= 0
+        if ok.any() and self.actions[ok].max() >= n_actions:
+            raise ValueError(f"option {self.name!r} takes action {int(self.actions[ok].max())}, but there are "
+                             f"n_actions = {n_actions}")
         probs[np.flatnonzero(ok), self.actions[ok]] = 1.0
         return probs
 

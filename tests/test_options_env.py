@@ -223,8 +223,8 @@ def test_invalid_options_are_ignored_or_raise():
     ({"invalid_action": "skip"}, "invalid_action"),
     ({"max_decisions": 0}, "max_decisions"),
     ({"max_option_steps": 0}, "max_option_steps"),
-    ({"max_steps": 300.0}, "max_steps = .*: must be an integer ≥ 1"),   # refused here, not at the first step
-    ({"max_decisions": True}, "max_decisions = .*: must be an integer ≥ 1"),
+    ({"max_steps": 300.0}, r"OptionsEnv: max_steps = 300.0: must be an integer in \[1, 1073741824\] or None"),
+    ({"max_decisions": True}, r"OptionsEnv: max_decisions = True: must be an integer in \[1, 1073741824\] or None"),
     ({"observation": lambda o: o}, "observation_space"),
 ])
 def test_bad_arguments(kwargs, match):

@@ -182,6 +182,7 @@ def test_the_limits_page_holds_the_declarations_table():
 def _minimal_arguments(tmp: Path) -> dict[str, dict]:
     """What each declared callable needs besides the parameter under test (everything else is a default)."""
     from options.core import checkpoint
+    from options.models import primitive_options
     from worlds.grid import GridWorld
 
     grid = GridWorld()
@@ -203,6 +204,12 @@ def _minimal_arguments(tmp: Path) -> dict[str, dict]:
         "skills.dynamics.TransitionBuffer.__init__": {"state_dim": 2, "action_dim": 1},
         "skills.ddpg.ReplayBuffer.__init__": {"capacity": 8, "obs_dim": 2, "act_dim": 1},
         "skills.dmp.DMP.__init__": {"n_dims": 2},
+        "options.env.OptionsEnv.__init__": {"env": grid, "options": primitive_options(grid.n_cells, 4)},
+        "options.intra.RandomBehaviour.__init__": {"n_actions": 4},
+        "options.intra.IntraOptionQLearning.__init__": {"options": primitive_options(grid.n_cells, 4), "n_actions": 4},
+        "options.intra.IntraOptionModelLearner.__init__": {"options": primitive_options(grid.n_cells, 4),
+                                                          "n_actions": 4},
+        "options.intra.SMDPModelLearner.__init__": {"n_states": 3, "n_options": 2},
         "skillworks.stats.interval": {"scores": scores, "reps": 20},
         "skillworks.stats.intervals": {"score_dict": {"a": scores}, "reps": 20},
         "skillworks.stats.improvement_interval": {"x": scores, "y": scores, "reps": 20},
