@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from worlds.validation import declare_fields
+from worlds.validation import LIMITS, check_table, declare, declare_fields, integer, optional
 
 from .core import checkpoint
 from .core.saveable import embed, embedded
@@ -51,18 +51,19 @@ class SoftmaxOptionPolicy:
     Give ``n_states`` (integer observations, one-hot ``x``) or ``features`` and ``n_features``.
     """
 
+    @declare(n_options=integer(ge=1, le=LIMITS["size"]), n_states=optional(integer(ge=1, le=LIMITS["table"])),
+             n_features=optional(integer(ge=1, le=LIMITS["table"])))
     def __init__(self, n_options: int, n_states: int | None = None,
                  features: Callable[[Any], np.ndarray] | None = None, n_features: int | None = None):
-        if n_options < 1:
-            raise ValueError(f"need at least one option, got n_options={n_options}")
         if (n_states is None) == (features is None):
             raise ValueError("give either n_states (tabular) or features and n_features (linear), not both")
-        if features is not None and (n_features is None or n_features < 1):
-            raise ValueError(f"linear policy needs n_features ≥ 1, got {n_features!r}")
-        self.n_options = int(n_options)
+        if features is not None and n_features is None:
+            raise ValueError("a linear policy needs n_features")
+        self.n_options = n_options
         self.tabular = features is None
         self.features = features
-        self.n_weights = int(n_states if self.tabular else n_features)
+        self.n_weights = n_states if self.tabular else n_features
+        check_table(self.n_weights, n_options, "SoftmaxOptionPolicy")
         self.theta = np.zeros((self.n_weights, self.n_options))
 
     def encode(self, obs: Any) -> int | np.ndarray:
@@ -146,8 +147,8 @@ class OptionPolicyGradient(OptionLearner):
                  features: Callable[[Any], np.ndarray] | None = None, n_features: int | None = None,
                  alpha: float = 0.1, baseline: Estimator | None = None, discount_weighting: bool = True,
                  seed: int | None = None):
+        self.config = OptionPGConfig(alpha, discount_weighting, seed)  # checks them
         self._init_protocol(seed)
-        self.config = OptionPGConfig(float(alpha), bool(discount_weighting), seed)
         self.policy = SoftmaxOptionPolicy(n_options, n_states, features, n_features)
         if baseline is not None and not isinstance(baseline, Estimator):
             raise TypeError(f"baseline must be an options.core.values estimator, got {type(baseline).__name__}")

@@ -29,6 +29,8 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import declare, real
+
 from .env import OptionsEnv
 from .execution import OptionResult, run_option
 from .learners import greedy
@@ -50,10 +52,11 @@ class InterruptionRule:
         tol: margin that a better option must exceed (guards against round-off ties).
     """
 
+    @declare(tol=real(ge=0))
     def __init__(self, q: QLike, options: Sequence[Option], tol: float = 1e-12):
         self.q = q
         self.options = list(options)
-        self.tol = float(tol)
+        self.tol = tol
         if isinstance(q, np.ndarray) and (q.ndim != 2 or q.shape[1] != len(self.options)):
             raise ValueError(f"q has shape {q.shape}, expected (n_states, {len(self.options)})")
         tabular = all(isinstance(o, TabularOption) for o in self.options)

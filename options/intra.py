@@ -78,18 +78,13 @@ __all__ = [
 ]
 
 
+@declare_fields(alpha=real(gt=0, le=1), power=real(ge=0, le=1))
 @dataclass(frozen=True)
 class StepSize:
     """``α_n = alpha · n^(−power)`` for the ``n``-th update of an entry (``n ≥ 1``)."""
 
     alpha: float = 0.1
     power: float = 0.0
-
-    def __post_init__(self):
-        if not 0.0 < self.alpha <= 1.0:
-            raise ValueError(f"alpha must lie in (0, 1], got {self.alpha}")
-        if not 0.0 <= self.power <= 1.0:
-            raise ValueError(f"power must lie in [0, 1], got {self.power}")
 
     def __call__(self, n: np.ndarray) -> np.ndarray:
         if self.power == 0.0:

@@ -43,15 +43,12 @@ __all__ = ["EpsilonGreedy", "Softmax", "greedy", "TabularConfig", "QLearning", "
 
 
 # ---------------------------------------------------------------- selection
+@declare_fields(epsilon=real(ge=0, le=1))
 @dataclass(frozen=True)
 class EpsilonGreedy:
     """With probability ε a uniformly random available option, else a greedy one (random ties)."""
 
     epsilon: float = 0.1
-
-    def __post_init__(self):
-        if not 0.0 <= self.epsilon <= 1.0:
-            raise ValueError(f"epsilon must lie in [0, 1], got {self.epsilon}")
 
     def select(self, q: np.ndarray, mask: np.ndarray | None, rng: np.random.Generator) -> int:
         if self.epsilon > 0 and rng.random() < self.epsilon:
@@ -69,15 +66,12 @@ class EpsilonGreedy:
         return p
 
 
+@declare_fields(temperature=real(gt=0))
 @dataclass(frozen=True)
 class Softmax:
     """Boltzmann selection ``π(o|s) ∝ exp(Q(s, o) / T)`` over available options."""
 
     temperature: float = 1.0
-
-    def __post_init__(self):
-        if not self.temperature > 0:
-            raise ValueError(f"temperature must be positive, got {self.temperature}")
 
     def probs(self, q: np.ndarray, mask: np.ndarray | None = None) -> np.ndarray:
         allowed = _allowed(q, mask)

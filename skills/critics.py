@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from worlds.validation import LIMITS, declare, integer, optional, real, sizes
+
 from options.core import checkpoint
 from options.core.protocol import load_optimizer_state, optimizer_state
 from options.core.transition import Transition
@@ -40,9 +42,11 @@ class TorchCritic:
     batched ``values(obs_batch)`` used by PPO.
     """
 
+    @declare(obs_dim=integer(ge=1, le=LIMITS["width"]), hidden=sizes(le=LIMITS["width"]), lr=real(gt=0),
+             seed=optional(integer(ge=0)))
     def __init__(self, obs_dim: int, hidden: Sequence[int] = (64,), lr: float = 1e-3, seed: int | None = None):
-        torch.manual_seed(0 if seed is None else int(seed))
-        self.obs_dim, self.hidden, self.lr = int(obs_dim), [int(h) for h in hidden], float(lr)
+        torch.manual_seed(0 if seed is None else seed)
+        self.obs_dim, self.hidden, self.lr = obs_dim, list(hidden), lr
         self.net = mlp([self.obs_dim, *self.hidden, 1])
         self.optimizer = torch.optim.Adam(self.net.parameters(), lr=self.lr)
 

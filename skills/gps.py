@@ -45,7 +45,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from worlds.validation import declare_fields
+from worlds.validation import LIMITS, declare, declare_fields, integer, sizes
 
 from options.core.checks import check_count, check_positive
 
@@ -73,19 +73,18 @@ class DistilledPolicy(Skill):
     kind = "gps_policy"
     version = 1
 
+    @declare(obs_dim=integer(ge=1, le=LIMITS["width"]), act_dim=integer(ge=1, le=LIMITS["width"]),
+             hidden=sizes(le=LIMITS["width"]), seed=integer(ge=0))
     def __init__(self, obs_dim: int, act_dim: int, u_min: Any, u_max: Any, hidden: Sequence[int] = (32, 32),
                  obs_scale: Any = None, seed: int = 0):
-        self.obs_dim = check_count(obs_dim, "obs_dim", optional=False)
-        self.act_dim = check_count(act_dim, "act_dim", optional=False)
+        self.obs_dim, self.act_dim = obs_dim, act_dim
         self.lo, self.hi = _limits(u_min, u_max, self.act_dim)
-        self.hidden = [check_count(h, "hidden size", optional=False) for h in hidden]
+        self.hidden = list(hidden)
         d = np.ones(self.obs_dim) if obs_scale is None else np.asarray(obs_scale, dtype=float)
         if d.shape != (self.obs_dim,) or not np.all(np.isfinite(d)) or np.any(d <= 0):
             raise ValueError(f"obs_scale must be {self.obs_dim} finite numbers > 0, got {obs_scale!r}")
         self.obs_scale = d
-        if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-            raise ValueError(f"seed must be an integer, got {seed!r}")
-        self.seed = int(seed)
+        self.seed = seed
         torch.manual_seed(self.seed)
         self.net = mlp([self.obs_dim, *self.hidden, self.act_dim])
         self._mid = torch.as_tensor((self.hi + self.lo) / 2)

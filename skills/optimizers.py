@@ -42,7 +42,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import LIMITS, Pair, choice, declare, integer, optional, real
+from worlds.validation import LIMITS, Pair, choice, declare, flag, integer, optional, real
 
 
 def _vector(value, d: int, name: str) -> np.ndarray:
@@ -229,6 +229,8 @@ class CMAES(Optimizer):
     Use it through :func:`minimize` (which calls :meth:`step`).
     """
 
+    @declare(sigma0=real(gt=0), popsize=optional(integer(ge=2, le=LIMITS["size"])), seed=optional(integer(ge=0)),
+             surrogate=flag())
     def __init__(self, x0, sigma0: float = 1.0, popsize: int | None = None, scale=None, seed: int | None = None,
                  options: dict | None = None, surrogate: bool = False,
                  surrogate_settings: dict | None = None):
@@ -237,9 +239,9 @@ class CMAES(Optimizer):
         super().__init__(x0, seed)
         opts = {"verbose": -9, **(options or {})}
         if popsize is not None:
-            opts["popsize"] = int(popsize)
+            opts["popsize"] = popsize
         if seed is not None:
-            opts["seed"] = int(seed)
+            opts["seed"] = seed
         if scale is not None:
             opts["CMA_stds"] = list(_vector(scale, self.dim, "scale"))
         self.es = cma.CMAEvolutionStrategy(self.x0.tolist(), float(sigma0), opts)
@@ -288,12 +290,14 @@ class FiniteDifference(Optimizer):
     ``δθ_i ~ N(0, diag(delta²))``.  ``normalize=True`` steps ``η·delta⊙g/‖delta⊙g‖``.
     """
 
+    @declare(step_size=real(gt=0), n_perturb=optional(integer(ge=1, le=LIMITS["size"])), lam=real(ge=0),
+             normalize=flag(), seed=optional(integer(ge=0)))
     def __init__(self, x0, step_size: float = 0.1, delta=0.1, n_perturb: int | None = None, lam: float = 1e-8,
                  normalize: bool = False, seed: int | None = None):
         super().__init__(x0, seed)
-        self.step_size, self.lam, self.normalize = float(step_size), float(lam), bool(normalize)
+        self.step_size, self.lam, self.normalize = step_size, lam, normalize
         self.delta = _vector(delta, self.dim, "delta")
-        self.n_perturb = int(n_perturb) if n_perturb is not None else 2 * self.dim
+        self.n_perturb = n_perturb if n_perturb is not None else 2 * self.dim
         self.x = self.x0.copy()
         self.gradient = np.zeros(self.dim)
 

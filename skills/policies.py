@@ -35,7 +35,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from worlds.validation import LIMITS, choice, declare, integer, optional, real, sizes
+from worlds.validation import LIMITS, choice, declare, flag, integer, optional, real, sizes
 
 from options.core.protocol import check_mask
 
@@ -79,11 +79,11 @@ class LinearPolicy(_FlatPolicy):
     kind = "linear_policy"
     version = 1
 
+    @declare(obs_dim=integer(ge=1, le=LIMITS["width"]), act_dim=integer(ge=1, le=LIMITS["width"]), tied=flag(),
+             scale=real(gt=0))
     def __init__(self, obs_dim: int, act_dim: int, tied: bool = False, scale: float = 1.0,
                  params: Sequence[float] | None = None):
-        if obs_dim < 1 or act_dim < 1:
-            raise ValueError(f"LinearPolicy needs obs_dim, act_dim ≥ 1, got {obs_dim}, {act_dim}")
-        self.obs_dim, self.act_dim, self.tied, self.scale = int(obs_dim), int(act_dim), bool(tied), float(scale)
+        self.obs_dim, self.act_dim, self.tied, self.scale = obs_dim, act_dim, tied, scale
         self._init_params((obs_dim if tied else obs_dim * act_dim) + act_dim, params)
 
     def param_scale(self) -> np.ndarray:
@@ -115,12 +115,11 @@ class StableLinearPolicy(_FlatPolicy):
     kind = "stable_linear_policy"
     version = 1
 
+    @declare(dim=integer(ge=1, le=LIMITS["width"]), gain=real(gt=0), gain_scale=real(gt=0), target_scale=real(gt=0))
     def __init__(self, dim: int = 2, gain: float = 10.0, gain_scale: float = 1.0,
                  target_scale: float = 1.0, params: Sequence[float] | None = None):
-        if dim < 1:
-            raise ValueError(f"StableLinearPolicy needs dim ≥ 1, got {dim}")
-        self.dim, self.gain = int(dim), float(gain)
-        self.gain_scale, self.target_scale = float(gain_scale), float(target_scale)
+        self.dim, self.gain = dim, gain
+        self.gain_scale, self.target_scale = gain_scale, target_scale
         self._init_params(3 * self.dim, params)
 
     def param_scale(self) -> np.ndarray:
@@ -146,8 +145,9 @@ class PeriodicFeatures:
     ``obs`` is ``(θ, ω)`` (or ``(cos θ, sin θ, ω)``, converted).  Output shape ``(..., 2·|ks|·|ls|)``.
     """
 
+    @declare(ks=sizes(ge=0, le=64), ls=sizes(ge=0, le=64), omega_max=real(gt=0))
     def __init__(self, ks: Sequence[int] = (0, 1, 2), ls: Sequence[int] = (0, 1, 2), omega_max: float = 6.0):
-        self.ks, self.ls, self.omega_max = [int(k) for k in ks], [int(l) for l in ls], float(omega_max)
+        self.ks, self.ls, self.omega_max = list(ks), list(ls), omega_max
         k, l = np.meshgrid(self.ks, self.ls, indexing="ij")
         self._k = torch.tensor(k.ravel(), dtype=torch.float64)
         self._l = torch.tensor(l.ravel(), dtype=torch.float64)
@@ -345,6 +345,7 @@ class SoftmaxPolicy(_Categorical):
     kind = "softmax_policy"
     version = 1
 
+    @declare(var=real(gt=0), seed=optional(integer(ge=0)))
     def __init__(self, controls: Sequence[float] = (-5.0, 0.0, 5.0), ks: Sequence[int] = (0, 1, 2),
                  ls: Sequence[int] = (0, 1, 2), omega_max: float = 6.0, var: float = 0.001,
                  seed: int | None = None):

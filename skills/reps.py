@@ -57,6 +57,8 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import minimize as scipy_minimize
 
+from worlds.validation import LIMITS, declare, flag, integer, optional, real
+
 from .optimizers import Optimizer
 
 ETA_RANGE = (1e-8, 1e8)
@@ -165,6 +167,8 @@ class REPS(Optimizer):
     to the uniform distribution over the samples with finite costs (the others weigh 0).
     """
 
+    @declare(popsize=optional(integer(ge=2, le=LIMITS["size"])), memory=integer(ge=1, le=1024), diagonal=flag(),
+             unbiased=flag(), reg=real(ge=0), seed=optional(integer(ge=0)))
     def __init__(self, x0: ArrayLike, sigma: ArrayLike = 1.0, popsize: int | None = None, epsilon: float = 0.5,
                  memory: int = 1, diagonal: bool = False, unbiased: bool = True, reg: float = 1e-8,
                  seed: int | None = None):

@@ -63,8 +63,10 @@ import numpy as np
 from scipy.optimize import minimize
 from sklearn.mixture import GaussianMixture
 
+from worlds.validation import LIMITS, declare, integer, real
+
 from options.core import checkpoint
-from options.core.checks import check_count, check_natural, check_positive
+from options.core.checks import check_count
 
 from .base import Skill
 
@@ -89,17 +91,14 @@ class SEDS(Skill):
     kind: ClassVar[str] = "seds"
     version: ClassVar[int] = 1
 
+    @declare(n_dims=integer(ge=1, le=LIMITS["width"]), n_components=integer(ge=1, le=1024), margin=real(gt=0),
+             action_scale=real(gt=0), speed_gain=real(gt=0), reg_covar=real(gt=0), ridge=real(ge=0),
+             seed=integer(ge=0))
     def __init__(self, n_dims: int = 2, n_components: int = 3, attractor: Any = 0.0, margin: float = 0.05,
                  action_scale: float = 1.0, speed_gain: float = 1.0, reg_covar: float = 1e-2,
                  ridge: float = 1e-3, seed: int = 0) -> None:
-        self.n_dims = check_count(n_dims, "n_dims", optional=False)
-        self.n_components = check_count(n_components, "n_components", optional=False)
-        self.margin = check_positive(margin, "margin")
-        self.action_scale = check_positive(action_scale, "action_scale")
-        self.speed_gain = check_positive(speed_gain, "speed_gain")
-        self.reg_covar = check_positive(reg_covar, "reg_covar")
-        self.ridge = check_positive(ridge, "ridge", allow_zero=True)
-        self.seed = check_natural(seed, "seed")
+        self.n_dims, self.n_components, self.margin, self.action_scale = n_dims, n_components, margin, action_scale
+        self.speed_gain, self.reg_covar, self.ridge, self.seed = speed_gain, reg_covar, ridge, seed
         self.attractor = attractor
         d, k = self.n_dims, self.n_components
         self._tril = np.tril_indices(d)

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from worlds.validation import declare_fields, real
+
 Plant = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 """``plant(p, v, u) -> (p, v)``: advances all agents ``[pop, n_dims]`` by one control step."""
 
@@ -34,6 +36,7 @@ class ClosedLoopResult:
     desired: np.ndarray      # [pop, T, n]
 
 
+@declare_fields(dt=real(gt=0), mass=real(gt=0), damping=real(ge=0))
 @dataclass
 class PointMass:
     """A vectorised point mass, ``m·v̇ = u − c·v``, semi-implicit Euler: ``v += dt·(u − c·v)/m; p += dt·v``."""

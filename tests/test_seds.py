@@ -270,8 +270,8 @@ def test_bad_demonstrations_raise_naming_the_parameter():
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    ({"n_dims": 0}, "n_dims = 0: must be an integer ≥ 1"),
-    ({"n_components": 2.0}, "n_components = 2.0: must be an integer ≥ 1"),
+    ({"n_dims": 0}, r"SEDS: n_dims = 0: must be an integer in \[1, 4096\]"),
+    ({"n_components": 2.0}, r"SEDS: n_components = 2.0: must be an integer in \[1, 1024\] \(got float\)"),
     ({"margin": -1.0}, "margin = -1.0: must be a finite real number > 0"),
     ({"action_scale": float("inf")}, "action_scale = inf: must be a finite real number > 0"),
     ({"speed_gain": 0}, "speed_gain = 0: must be a finite real number > 0"),

@@ -95,10 +95,10 @@ def integer(*, ge: int | None = None, le: int | None = None) -> Any:
     return Annotated[int, Strict(), Field(ge=ge, le=le)]
 
 
-def sizes(*, le: int, max_length: int = 16) -> Any:
-    """A sequence (tuple or list, not a string) of at most ``max_length`` integers in ``[1, le]``, given back as a
-    tuple: layer widths, say."""
-    return Annotated[tuple[integer(ge=1, le=le), ...], Field(max_length=max_length)]
+def sizes(*, le: int, ge: int = 1, max_length: int = 16) -> Any:
+    """A sequence (tuple or list, not a string) of at most ``max_length`` integers in ``[ge, le]``, given back as
+    a tuple: layer widths, say."""
+    return Annotated[tuple[integer(ge=ge, le=le), ...], Field(max_length=max_length)]
 
 
 def choice(*options: str) -> Any:

@@ -19,6 +19,8 @@ from pathlib import Path
 from urllib.parse import urlsplit
 from typing import Any
 
+from worlds.validation import LIMITS, declare, integer, max_workers, optional
+
 from .spec import SweepConfigError
 from .tasks import Task, execute, worker_init
 
@@ -100,6 +102,7 @@ class LocalBackend:
     (:mod:`skillworks.processes`: ``PR_SET_PDEATHSIG`` on Linux, else a watchdog thread).
     """
 
+    @declare(workers=integer(ge=1, le=max_workers()))  # more processes than cores only slow a sweep down
     def __init__(self, workers: int):
         import multiprocessing as mp
         from multiprocessing.connection import wait
@@ -187,9 +190,8 @@ class RayBackend:
     (:func:`~skillworks.sweep.tasks.execute`): a re-run never adds a second row.
     """
 
+    @declare(workers=optional(integer(ge=1, le=LIMITS["size"])), max_retries=integer(ge=0, le=100))
     def __init__(self, workers: int | None, address: str | None, max_retries: int = RAY_MAX_RETRIES):
-        if not isinstance(max_retries, int) or isinstance(max_retries, bool) or max_retries < 0:
-            raise ValueError(f"max_retries must be an int ≥ 0, got {max_retries!r}")
         try:
             import ray
         except ImportError:

@@ -22,6 +22,8 @@ from gymnasium import spaces
 
 from worlds.kitchen_tasks import DIFFICULTIES, SHELF, KitchenTask, draw_targets
 
+from worlds.validation import declare, integer, optional, real
+
 from options.core import checkpoint
 from options.env import OptionsEnv
 from options.option import Option
@@ -61,12 +63,9 @@ class RankPosterior(OptionLearner):
     kind = "learner.kitchen_rank_posterior"
     version = 1
 
+    @declare(n_dishes=integer(ge=1, le=7), noise=real(gt=0, lt=0.5), seed=optional(integer(ge=0)))
     def __init__(self, n_dishes: int, option_names: Sequence[str], noise: float = 0.05,
                  difficulties: Sequence[int] = DIFFICULTIES, seed: int | None = None):
-        if isinstance(n_dishes, bool) or not isinstance(n_dishes, (int, np.integer)) or not 1 <= n_dishes <= 7:
-            raise ValueError(f"n_dishes must be an integer in [1, 7], got {n_dishes!r}")
-        if not 0.0 < float(noise) < 0.5:
-            raise ValueError(f"noise must lie in (0, 0.5), got {noise!r}")
         diffs = tuple(int(d) for d in difficulties)
         if not diffs or len(set(diffs)) != len(diffs) or not set(diffs) <= set(DIFFICULTIES):
             raise ValueError(f"difficulties must be distinct values of {DIFFICULTIES}, got {difficulties!r}")

@@ -23,6 +23,8 @@ from scipy.sparse.csgraph import dijkstra, shortest_path
 
 from worlds.layout import Layout
 
+from worlds.validation import declare, real
+
 __all__ = ["REPULSION", "Router", "router_for"]
 
 
@@ -38,9 +40,10 @@ class Router:
         resolution: grid step of the clearance field in world units.
     """
 
+    @declare(resolution=real(ge=0.01, le=1))  # a fine grid of (1/resolution)² cells per map cell
     def __init__(self, layout: Layout, resolution: float = 0.05):
         self.layout = layout
-        self.resolution = float(resolution)
+        self.resolution = resolution
         H, W = layout.height, layout.width
         k = int(round(1.0 / self.resolution))
         free = np.zeros((H, W), dtype=bool)

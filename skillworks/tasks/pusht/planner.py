@@ -32,7 +32,9 @@ from typing import Any
 
 import numpy as np
 
-from options.core.checks import check_count, check_natural
+from worlds.validation import LIMITS, declare, integer
+
+from options.core.checks import check_natural
 from options.core.transition import Transition
 from options.smdp import OptionLearner
 
@@ -56,8 +58,8 @@ def pose_cost(shape: BlockShape, poses: np.ndarray) -> np.ndarray:
 class PushModel:
     """The running mean ``δ_i`` of each push's displacement in the block's frame, and its count ``n_i``."""
 
+    @declare(n_pushes=integer(ge=1, le=LIMITS["table"]))
     def __init__(self, n_pushes: int):
-        check_count(n_pushes, "n_pushes", optional=False)
         self.mean = np.zeros((n_pushes, 3))
         self.count = np.zeros(n_pushes, dtype=np.int64)
 
