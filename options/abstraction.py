@@ -33,6 +33,8 @@ from gymnasium import spaces
 
 from worlds.layout import Cell, Layout
 
+from worlds.validation import declare, flag, real
+
 from .regions import Position, _reader
 
 
@@ -123,6 +125,7 @@ class RBFFeatures:
     world units (one cell = 1).
     """
 
+    @declare(sigma=real(gt=0), bias=flag())
     def __init__(self, layout: Layout | None = None, sigma: float = 0.75, centres: np.ndarray | None = None,
                  bias: bool = True, position: Position = (0, 1)):
         if centres is None:
@@ -132,8 +135,6 @@ class RBFFeatures:
         centres = np.asarray(centres, dtype=float)
         if centres.ndim != 2 or centres.shape[1] != 2 or len(centres) == 0:
             raise ValueError(f"centres must have shape (n, 2), got {centres.shape}")
-        if not (math.isfinite(sigma) and sigma > 0):
-            raise ValueError(f"sigma must be positive and finite, got {sigma!r}")
         self.centres = centres
         self.sigma = float(sigma)
         self.bias = bool(bias)

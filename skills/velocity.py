@@ -31,6 +31,8 @@ from typing import Any
 
 import numpy as np
 
+from worlds.validation import LIMITS, declare, integer, optional, real
+
 from .dmp import DMP
 
 __all__ = ["clip_disk_batch", "VelocityCommand", "WithSettings", "velocity_skill"]
@@ -53,15 +55,14 @@ class VelocityCommand:
     optimiser can search the wrapped skill directly; ``skill`` is the inner one.
     """
 
+    @declare(max_speed=real(gt=0), feedback=real(ge=0), obs_dims=optional(integer(ge=1, le=LIMITS["width"])))
     def __init__(self, skill: Any, max_speed: float = 2.0, feedback: float = 0.0, obs_dims: int | None = None,
                  name: str | None = None):
         if not callable(getattr(skill, "act", None)):
             raise TypeError(f"{type(skill).__name__} is not a skill: it has no act(obs) method")
-        if not (np.isfinite(max_speed) and max_speed > 0):
-            raise ValueError(f"max_speed must be positive and finite, got {max_speed!r}")
         self.skill = skill
-        self.max_speed = float(max_speed)
-        self.feedback = float(feedback)
+        self.max_speed = max_speed
+        self.feedback = feedback
         self.obs_dims = None if obs_dims is None else int(obs_dims)
         self.name = name or getattr(skill, "name", type(skill).__name__)
 

@@ -22,6 +22,8 @@ from typing import Annotated
 import tyro
 from tqdm.auto import tqdm
 
+from worlds.validation import declare_fields
+
 from .commands import UsageError, command_main, doc_summary, out_folder, parse, plain_text
 from .processes import popen, terminate_on_sigterm
 
@@ -31,6 +33,7 @@ SOURCE_ROOT = Path(__file__).resolve().parents[1]
 """The folder above the installed package: a source checkout's root for an editable install."""
 
 
+@declare_fields()
 @dataclass
 class BenchArgs:
     """The ``skillworks bench`` command line."""

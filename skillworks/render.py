@@ -20,6 +20,8 @@ from typing import Annotated, Any, Literal, TypeVar
 
 import tyro
 
+from worlds.validation import declare_fields
+
 from .commands import UsageError, command_main, doc_summary, out_folder, parse
 from .registry import TARGET
 
@@ -50,6 +52,7 @@ def resolve_policy(target: str) -> Callable[[Any], Any]:
     return factory
 
 
+@declare_fields()
 @dataclass
 class RenderArgs:
     """The ``skillworks render`` command line."""

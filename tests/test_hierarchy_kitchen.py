@@ -144,7 +144,7 @@ def test_bad_input_is_named():
         make_skill("fly", "approach", env)
     with pytest.raises(ValueError, match="no skill 'push'"):
         make_skill("grip", "push", env)
-    with pytest.raises(ValueError, match="block 3 is not in"):
+    with pytest.raises(ValueError, match="KitchenSkill: block = 3 and n_blocks = 3: must be block < n_blocks"):
         Approach(3, 3, True, str(KITCHEN))
     with pytest.raises(ValueError, match="gripper=True"):
         HeldBlock(KitchenEnv(gripper=False))
@@ -176,7 +176,7 @@ def test_high_level_learners_run_over_the_options(kit, learner):
     assert [e["episode"] for e in res["evals"]] == [0, 3]
     assert len(res["episodes"]) == 3 and res["learn_steps"] == sum(r["steps"] for r in res["episodes"])
     assert all(0 <= e["cleared"] <= 1 for e in res["evals"])
-    with pytest.raises(ValueError, match="unknown learner"):
+    with pytest.raises(ValueError, match="KitchenConfig: learner = 'dqn': must be one of 'pg', 'smdp_q'"):
         KitchenConfig(learner="dqn")
 
 

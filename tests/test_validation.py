@@ -183,7 +183,9 @@ def _minimal_arguments(tmp: Path) -> dict[str, dict]:
     """What each declared callable needs besides the parameter under test (everything else is a default)."""
     from options.core import checkpoint
     from options.models import primitive_options
+    from skills.policies import StableLinearPolicy
     from worlds.grid import GridWorld
+    from worlds.kitchen import KITCHEN
 
     grid = GridWorld()
     scores = np.arange(6.0).reshape(3, 2)
@@ -210,6 +212,28 @@ def _minimal_arguments(tmp: Path) -> dict[str, dict]:
         "options.intra.IntraOptionModelLearner.__init__": {"options": primitive_options(grid.n_cells, 4),
                                                           "n_actions": 4},
         "options.intra.SMDPModelLearner.__init__": {"n_states": 3, "n_options": 2},
+        "skills.policies.LinearPolicy.__init__": {"obs_dim": 2, "act_dim": 1},
+        "skills.critics.TorchCritic.__init__": {"obs_dim": 2},
+        "skills.gps.DistilledPolicy.__init__": {"obs_dim": 2, "act_dim": 1, "u_min": -1.0, "u_max": 1.0},
+        "skills.optimizers.CMAES.__init__": {"x0": np.zeros(2)},
+        "skills.optimizers.FiniteDifference.__init__": {"x0": np.zeros(2)},
+        "skills.reps.REPS.__init__": {"x0": np.zeros(2)},
+        "skills.velocity.VelocityCommand.__init__": {"skill": StableLinearPolicy()},
+        "skills.tracking.PointMass": {"dt": 0.1},
+        "options.interruption.InterruptionRule.__init__": {"q": np.zeros((grid.n_cells, 4)),
+                                                           "options": primitive_options(grid.n_cells, 4)},
+        "options.gradient.SoftmaxOptionPolicy.__init__": {"n_options": 2, "n_states": 3},
+        "options.abstraction.RBFFeatures.__init__": {"layout": grid.layout},
+        "options.core.representations.Tabular.__init__": {"n_states": 3},
+        "options.core.representations.Linear.__init__": {"features": lambda obs: np.ones(2), "n_features": 2},
+        "skillworks.tasks.kitchen.rank_posterior.RankPosterior.__init__": {
+            "n_dishes": 3, "option_names": [f"{k} block {i}" for i in range(3) for k in ("approach", "grasp", "carry",
+                                                                                         "place")]},
+        "skillworks.tasks.kitchen.routing.Router.__init__": {"layout": KITCHEN},
+        "skillworks.tasks.kitchen.skills.KitchenSkill.__init__": {"block": 0, "n_blocks": 3, "gripper": True,
+                                                                  "layout": str(KITCHEN)},
+        "skillworks.tasks.pusht.planner.PushModel.__init__": {"n_pushes": 4},
+        "skillworks.sweep.backends.LocalBackend.__init__": {"workers": 1},
         "skillworks.stats.interval": {"scores": scores, "reps": 20},
         "skillworks.stats.intervals": {"score_dict": {"a": scores}, "reps": 20},
         "skillworks.stats.improvement_interval": {"x": scores, "y": scores, "reps": 20},
@@ -248,22 +272,106 @@ def _required_fields(target) -> dict:
     return out
 
 
-CASES = [(key, name) for key in sorted(DECLARED) for name in _parameters(key, _owner(key))]
+NOT_WALKED = {"skillworks.sweep.backends.RayBackend.__init__": "it starts or joins a Ray cluster "
+                                                               "(tests/test_ray_cluster.py drives it)"}
+CASES = [(key, name) for key in sorted(DECLARED) if key not in NOT_WALKED for name in _parameters(key, _owner(key))]
 BAD = st.sampled_from([None, True, False, "1", "0.5", "", float("nan"), float("inf"), -float("inf"), -1, 0, 1, 2,
                        0.5, -0.5, 1.5, 3.0, 2 ** 40, 10 ** 12, 1e300, -2 ** 40, (), [1], {}, np.int64(2),
                        np.float64(0.5), np.bool_(True), complex(1, 1), "velocity", "sparse", "rgb_array"])
 
 
-def test_the_walk_covers_every_world_and_every_configuration():
-    """Every public world class taking parameters, and every ``*Config`` dataclass, is declared."""
-    declared = {key.removesuffix(".__init__") for key in DECLARED}
-    skipped = {"worlds.physics.Agent": "built by the disk worlds from their declared parameters, never by a user",
-               "worlds.render.Renderer": "drawing only; its size is the world's declared render_size",
-               "worlds.render.HumanWindow": "a pygame window, opened only by render_mode='human'",
-               "worlds.physics.Block": "built by the kitchen from its declared block sizes and masses",
-               "worlds.layout.Layout": "made by Layout.from_string from text (its errors give line and column)",
-               "worlds.validation.Pair": "a declaration, not a setting"}
-    missing = []
+SKIPPED = {
+    # worlds
+    "worlds.physics.Agent": "built by the disk worlds from their declared parameters, never by a user",
+    "worlds.physics.Block": "built by the kitchen from its declared block sizes and masses",
+    "worlds.render.Renderer": "drawing only; its size is the world's declared render_size",
+    "worlds.render.HumanWindow": "a pygame window, opened only by render_mode='human'",
+    "worlds.layout.Layout": "made by Layout.from_string from text (its errors give line and column)",
+    "worlds.validation.Pair": "a declaration, not a setting",
+    # settings held by a declared configuration
+    "options.learners.QLearning": "its settings are TabularConfig's, declared there",
+    "options.learners.SARSA": "its settings are TabularConfig's, declared there",
+    "options.learners.LinearQLearning": "its settings are LinearConfig's, declared there",
+    "options.gradient.OptionPolicyGradient": "its settings are OptionPGConfig's and SoftmaxOptionPolicy's, declared there",
+    "options.critic.tabular.TabularOptionCritic": "its settings are OptionCriticConfig's, declared there",
+    "options.critic.neural.TorchOptionCritic": "its settings are TorchOptionCriticConfig's, declared there",
+    "options.core.values.MonteCarlo": "its settings are MonteCarloConfig's, declared there",
+    "options.core.values.TD0": "its settings are TD0Config's, declared there",
+    "options.core.values.NStepTD": "its settings are NStepTDConfig's, declared there",
+    "options.core.values.TDLambda": "its settings are TDLambdaConfig's, declared there",
+    "skills.gradients.Reinforce": "its settings are ReinforceConfig's, declared there",
+    "skills.gradients.ActorCritic": "its settings are ActorCriticConfig's, declared there",
+    "skills.gradients.PPO": "its settings are PPOConfig's, declared there",
+    "skills.natural.NaturalPolicyGradient": "its settings are NaturalPGConfig's, declared there",
+    "skills.natural.EpisodicNAC": "its settings are NaturalConfig's, declared there",
+    "skills.ddpg.DDPG": "its settings are DDPGConfig's, declared there",
+    "skills.bayesopt.BayesOpt": "its settings are BayesOptConfig's, declared there",
+    "skills.lqr.MPC": "its settings are MPCConfig's and ILQRConfig's, declared there",
+    "skillworks.tasks.minigrid.agent.MiniGridAgent": "its settings are AgentConfig's, declared there",
+    "skillworks.tasks.minigrid.skills.NavigationSkill": "its settings are NavigationConfig's, declared there",
+    "skillworks.tasks.pusht.motion.PushSkill": "its settings are MotionConfig's, declared there",
+    # options and regions: their errors name the option or region
+    "options.option.Option": "time_limit is checked by check_count with the option's name in the message",
+    "options.option.PrimitiveOption": "an action and a name; the action is checked against the world's space",
+    "options.option.TabularOption": "arrays checked for shape against each other, naming the option",
+    "options.regions.Region": "a name and a callable",
+    "options.regions.CellRegion": "cells checked against the layout, naming the region",
+    "options.regions.LogisticRegion": "threshold checked in (0, 1) with a RegionError naming the region",
+    "skills.dynamics.LinearGaussianModel": "lam checked by check_positive (a declaration with a fast path)",
+    "skills.dynamics.LocallyWeightedModel": "lam and bandwidth checked by check_positive and against the data",
+    "skills.dmp_coupling.ObstacleAvoidance": "obstacle arrays checked for shape when the DMP uses them",
+    "skills.lqr.QuadraticCost": "matrices checked for shape and symmetry by the solvers",
+    "skills.optimizers.Optimizer": "a base class: x0 is checked (non-empty, finite), each optimizer declares the rest",
+    "skills.policies.TorchPolicy": "a base class: each policy declares its own parameters",
+    "skills.velocity.WithSettings": "a wrapper of a skill, no settings of its own",
+    "options.abstraction.RoomAbstraction": "a Layout and the observation's position indices, checked against it",
+    "options.abstraction.CellAbstraction": "a Layout and the observation's position indices, checked against it",
+    "options.abstraction.OneHot": "wraps an abstraction (a callable)",
+    "options.abstraction.Concat": "wraps feature maps (callables)",
+    "options.core.protocol.Budget": "total_steps and total_episodes are checked by check_count when learn is called",
+    "options.core.rollout.PrimitiveLoop": "built by the learners from their declared settings",
+    "options.core.values.Estimator": "a base class: each estimator's configuration is declared",
+    "options.critic.tabular.ModelSampler": "sampling tables built by the option critic from a TabularMDP",
+    # values the library builds and returns: results, records, views over a world
+    **{name: "a result or record the library builds and returns, not a setting" for name in (
+        "options.execution.OptionResult", "options.core.transition.Transition", "options.batched_learners.TabularRun",
+        "options.batched_learners.BatchedResult", "options.critic.theory.ExactOptionValues", "options.models.TabularMDP",
+        "options.models.OptionModels", "skills.dmp_system.Maps", "skills.gps.GuidingTrajectory",
+        "skills.gps.GPSResult", "skills.lqr.LQRSolution", "skills.lqr.ILQRResult", "skills.natural.Episode",
+        "skills.optimizers.History", "skills.optimizers.Result", "skills.reps.StepREPSUpdate",
+        "skills.tracking.ClosedLoopResult", "skillworks.baselines.BudgetReport", "skillworks.stats.Interval",
+        "skillworks.experiments.option_critic.TransferRun", "skillworks.tasks.cartpole.trials.FeedbackPlan",
+        "skillworks.tasks.minigrid.agent.AgentResult", "skillworks.tasks.minigrid.state.RoomMap",
+        "skillworks.tasks.minigrid.world.TaskSpec", "skillworks.tasks.pusht.motion.Push",
+        "skillworks.tasks.pusht.world.BlockShape", "skillworks.sweep.tasks.Task", "skillworks.registry.Experiment",
+        "skillworks.tasks.hallway.skill_training.DiskBatch", "skillworks.tasks.kitchen.rank_posterior.OrderModel")},
+    **{name: "a view over a world it is given, no settings of its own" for name in (
+        "skillworks.tasks.kitchen.options.KitchenView", "skillworks.tasks.kitchen.options.BlockStatus",
+        "skillworks.tasks.kitchen.options.HeldBlock", "skillworks.tasks.kitchen.order.TaskView",
+        "skillworks.tasks.kitchen.order.StackedSkill", "skillworks.tasks.kitchen.order.PlacedStatus",
+        "skillworks.tasks.kitchen.order.OrderStatus", "skillworks.tasks.minigrid.options.GoTo",
+        "skillworks.tasks.minigrid.options.Interact", "skillworks.tasks.minigrid.options.HighLevelState",
+        "skillworks.tasks.minigrid.world.MiniGridWorld", "skillworks.tasks.pusht.planner.PushPlanner")},
+    **{name: "a command line: its config is declared, its paths go through out_folder" for name in (
+        "skillworks.commands.Command", "skillworks.experiments.course.CourseCommand",
+        "skillworks.experiments.option_critic.TransferCommand",
+        "skillworks.experiments.option_learning.OptionLearningCommand",
+        "skillworks.tasks.hallway.continuous.ContinuousCommand", "skillworks.tasks.hallway.experiment.HallwayCommand",
+        "skillworks.tasks.kitchen.experiment.KitchenCommand")},
+    "skillworks.runs.CsvLog": "a file it appends to; its path is checked by the run folder that opens it",
+    "skillworks.runs.RunFolder": "a folder: refused when locked, of another config, or a file (check_folder first)",
+    "skillworks.sweep.runner.Sweep": "its workers go to LocalBackend or RayBackend, declared there",
+    "skillworks.sweep.spec.SweepSpec": "read from a sweep file by load_spec, whose checks name the file and the key",
+}
+"""Public classes that take parameters but have no declaration of their own, each with the reason."""
+
+
+def _is_declared(cls: type) -> bool:
+    return hasattr(cls.__init__, "__declared__") or hasattr(cls, "__declared_fields__")
+
+
+def test_every_public_class_that_takes_parameters_is_declared_or_skipped_with_a_reason():
+    missing, stale = [], [key for key in SKIPPED if _owner_or_none(key) is None]
     for name in PACKAGES:
         package = importlib.import_module(name)
         for info in pkgutil.walk_packages(package.__path__, f"{name}."):
@@ -274,12 +382,22 @@ def test_the_walk_covers_every_world_and_every_configuration():
                 if (not isinstance(cls, type) or cls.__module__ != info.name or cls_name.startswith("_")
                         or issubclass(cls, BaseException)):
                     continue
+                try:
+                    parameters = [p for p in inspect.signature(cls).parameters.values()
+                                  if p.kind not in (p.VAR_POSITIONAL, p.VAR_KEYWORD)]
+                except (TypeError, ValueError):
+                    continue
                 key = f"{info.name}.{cls_name}"
-                world = name == "worlds" and len(inspect.signature(cls).parameters) > 0
-                config = cls_name.endswith("Config") and dataclasses.is_dataclass(cls) and not name == "skillworks"
-                if (world or config) and key not in declared and key not in skipped:
+                if parameters and not _is_declared(cls) and key not in SKIPPED:
                     missing.append(key)
-    assert missing == [], missing
+    assert missing == [] and stale == [], (missing, stale)
+
+
+def _owner_or_none(key: str):
+    try:
+        return _owner(key)
+    except (LookupError, AttributeError):
+        return None
 
 
 def _call(target, arguments: dict):
@@ -309,5 +427,6 @@ def test_every_declared_parameter_is_accepted_and_works_or_refused_naming_it(key
     if hasattr(obj, "reset") and hasattr(obj, "action_space"):     # a world: it resets and steps
         obj.reset(seed=0)
         obj.step(np.zeros(obj.n_envs, dtype=int) if hasattr(obj, "n_envs") else obj.action_space.sample())
-        getattr(obj, "close", lambda: None)()
+    if callable(getattr(obj, "close", None)):                      # a world's window, a backend's workers
+        obj.close()
 

@@ -326,7 +326,7 @@ def _field_spec(annotation: Any) -> Any | None:
         inner = _field_spec(rest[0]) if len(rest) == 1 else None
         return None if inner is None else optional(inner)
     if get_origin(annotation) is Literal:
-        return annotation
+        return choice(*get_args(annotation))
     return {int: integer(), float: real(), bool: flag()}.get(annotation)
 
 

@@ -17,14 +17,13 @@ description and weights.  :mod:`options.core.values` re-exports the representati
 
 from __future__ import annotations
 
-import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from worlds.validation import LIMITS, check, integer
+from worlds.validation import LIMITS, declare, integer, real
 
 from . import checkpoint
 
@@ -101,12 +100,10 @@ class Representation(ABC):
 class Tabular(Representation):
     """One value per state: ``obs`` is an integer index in ``[0, n_states)``; ``v(s) = w[s]``."""
 
+    @declare(n_states=integer(ge=1, le=LIMITS["table"]), initial=real())
     def __init__(self, n_states: int, initial: float = 0.0):
-        n_states = check(n_states, integer(ge=1, le=LIMITS["table"]), "n_states", "Tabular")
-        if not math.isfinite(float(initial)):
-            raise ValueError(f"Tabular: initial value must be finite, got {initial!r}")
-        self.n_states = int(n_states)
-        self.weights = np.full(self.n_states, float(initial))
+        self.n_states = n_states
+        self.weights = np.full(self.n_states, initial)
 
     def encode(self, obs: Any) -> int:
         if type(obs) is not int:
@@ -163,13 +160,13 @@ class Linear(Representation):
     feature to 1; for non-binary features this clips every trace at 1.
     """
 
+    @declare(n_features=integer(ge=1, le=LIMITS["table"]))
     def __init__(self, features: Callable[[Any], np.ndarray], n_features: int,
                  weights: np.ndarray | None = None):
         if not callable(features):
             raise ValueError(f"Linear: features must be a callable obs -> vector, got {features!r}")
-        n_features = check(n_features, integer(ge=1, le=LIMITS["table"]), "n_features", "Linear")
         self.features = features
-        self.n_features = int(n_features)
+        self.n_features = n_features
         self.weights = np.zeros(self.n_features)
         if weights is not None:
             self._set_weights(weights)

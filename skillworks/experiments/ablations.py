@@ -40,6 +40,8 @@ from typing import TYPE_CHECKING, Annotated, Any, Literal
 import numpy as np
 import tyro
 
+from worlds.validation import declare_fields
+
 from options.core import values
 from options.execution import run_option
 from options.models import TabularMDP, option_models
@@ -82,6 +84,7 @@ def hallway(config: HallwayConfig, run_dir: str | os.PathLike | None = None, pro
     return out
 
 
+@declare_fields()
 @dataclass
 class PredictionConfig:
     """Option-level policy evaluation in the four rooms: MC vs TD(0) vs n-step TD vs TD(λ).
@@ -279,6 +282,7 @@ def _status(name: str) -> str:
         return f"not runnable yet: {e}"
 
 
+@declare_fields()
 @dataclass
 class AblateArgs(SweepArgs):
     """Run an ablation sweep: a built-in suite (--list) or a sweep file; resumable with --out, on local

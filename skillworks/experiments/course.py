@@ -42,6 +42,8 @@ import numpy as np
 from tqdm.auto import tqdm
 
 import worlds  # noqa: F401  (registers worlds/…)
+from worlds.validation import declare_fields
+
 from options.learners import QLearning
 from options.core.transition import Transition
 from options.core.values import TD0, Linear
@@ -302,6 +304,7 @@ def seds_hallway(seed: int = 0, seeds: int = 5, progress: bool = False) -> dict[
 TASKS = ("particle", "mountaincar", "pendulum", "cartpole", "qlearning", "natural", "seds")
 
 
+@declare_fields()
 @dataclass
 class CourseConfig:
     """Which course reproductions to run, and their seeds."""

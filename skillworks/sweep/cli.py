@@ -29,7 +29,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from worlds.validation import check, integer
+from worlds.validation import check, declare_fields, integer
 
 from ..commands import UsageError, check_workers, command_main, doc_summary, out_folder, parse
 from ..runs import RunFolderError
@@ -40,6 +40,7 @@ from .summary import summarize
 __all__ = ["SweepArgs", "with_seeds", "run_spec", "main"]
 
 
+@declare_fields()
 @dataclass
 class SweepArgs:
     """Run a sweep (variants × seeds) of an experiment: resumable, on local processes (default) or on

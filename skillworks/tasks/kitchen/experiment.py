@@ -51,11 +51,13 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
+from worlds.validation import declare_fields
+
 from options.env import OptionsEnv
 from options.smdp import run_decisions
 from options.execution import run_option
 from options.gradient import OptionPolicyGradient
-from skillworks.tasks.kitchen.options import (MODES, TIME_LIMITS, KitchenView, clear_counter, high_level_env,
+from skillworks.tasks.kitchen.options import (TIME_LIMITS, KitchenView, clear_counter, high_level_env,
                                               kitchen_options, kitchen_world, push_pose_check)
 from options.learners import QLearning
 from options.core.values import MonteCarlo, Tabular
@@ -197,6 +199,7 @@ def training_info(mode: str, directory: str | os.PathLike | None = None) -> dict
     return trained.read_json(trained.source(directory).joinpath(f"kitchen_{mode}.json"))
 
 
+@declare_fields()
 @dataclass
 class KitchenConfig:
     """Settings of the kitchen experiment (defaults: shipped skills, 3 seeds, a few minutes on 2 cores)."""
@@ -244,13 +247,9 @@ class KitchenConfig:
     gif_size: int = 200
     """Frame size of the GIF (pixels)."""
 
-    def __post_init__(self):
-        if self.mode not in MODES:
-            raise ValueError(f"unknown mode {self.mode!r}; choose from {list(MODES)}")
+    def __post_init__(self):  # mode and learner are Literal fields, checked by their declarations first
         if self.max_episode_steps is None:
             self.max_episode_steps = EPISODE_STEPS[self.mode]
-        if self.learner not in LEARNERS:
-            raise ValueError(f"unknown learner {self.learner!r}; choose from {list(LEARNERS)}")
         check_ranges(self, positive=("n_blocks", "seeds", "episodes", "eval_every", "eval_episodes",
                                      "max_episode_steps", "es_popsize", "train_starts", "heldout_starts", "gif_size"),
                      non_negative=("es_generations",), probabilities=("epsilon",), discounts=("gamma",))

@@ -46,6 +46,8 @@ import numpy as np
 
 from worlds.kitchen import obs_layout
 
+from worlds.validation import Pair, declare, flag, integer, real
+
 from skills import trained
 from skills.base import Skill
 
@@ -81,17 +83,17 @@ class KitchenSkill(Skill):
     DEFAULTS: ClassVar[tuple[float, ...]] = ()
     SCALE: ClassVar[tuple[float, ...]] = ()
 
+    @declare(Pair("block", "n_blocks", strict=True), block=integer(ge=0), n_blocks=integer(ge=1, le=64), gripper=flag(),
+             max_speed=real(gt=0), radius=real(gt=0, lt=0.5), block_size=real(gt=0, le=0.7))
     def __init__(self, block: int, n_blocks: int, gripper: bool, layout: str, params=None,
                  max_speed: float = 2.0, radius: float = 0.25, block_size: float = 0.6):
-        if not 0 <= int(block) < int(n_blocks):
-            raise ValueError(f"{type(self).__name__}: block {block!r} is not in [0, {n_blocks})")
-        self.block = int(block)
-        self.n_blocks = int(n_blocks)
-        self.gripper = bool(gripper)
+        self.block = block
+        self.n_blocks = n_blocks
+        self.gripper = gripper
         self.layout_text = str(layout)
         self.router = router_for(self.layout_text)
-        self.max_speed = float(max_speed)
-        self.radius = float(radius)
+        self.max_speed = max_speed
+        self.radius = radius
         self.block_size = float(block_size)
         self._b0, self._t0 = obs_layout(self.n_blocks, self.gripper)
         self._theta = np.asarray(self.DEFAULTS, dtype=float)
