@@ -358,6 +358,11 @@ SKIPPED = {
         "skillworks.experiments.option_learning.OptionLearningCommand",
         "skillworks.tasks.hallway.continuous.ContinuousCommand", "skillworks.tasks.hallway.experiment.HallwayCommand",
         "skillworks.tasks.kitchen.experiment.KitchenCommand")},
+    **{name: "checked in __post_init__ by check_ranges: annotation types and declared ranges in one pass" for name in (
+        "skillworks.tasks.hallway.experiment.HallwayConfig", "skillworks.tasks.hallway.continuous.ContinuousConfig",
+        "skillworks.tasks.hallway.seds.SedsHallwayConfig", "skillworks.tasks.kitchen.experiment.KitchenConfig",
+        "skillworks.experiments.option_critic.TransferConfig",
+        "skillworks.experiments.option_learning.OptionLearningConfig")},
     "skillworks.runs.CsvLog": "a file it appends to; its path is checked by the run folder that opens it",
     "skillworks.runs.RunFolder": "a folder: refused when locked, of another config, or a file (check_folder first)",
     "skillworks.sweep.runner.Sweep": "its workers go to LocalBackend or RayBackend, declared there",

@@ -54,7 +54,7 @@ from typing import Literal
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import check, choice, declare_fields
+from worlds.validation import check, choice
 
 from options.critic import OptionCriticConfig, TabularOptionCritic, mean_floor
 from options.critic.checks import check_deliberation_cost
@@ -154,7 +154,6 @@ def plot_durations(durations: dict[str, np.ndarray], path: str | os.PathLike, bl
 
 
 # ======================================================================== the experiment: four learners, a run folder
-@declare_fields()
 @dataclass
 class TransferConfig:
     """Settings of the transfer experiment."""

@@ -45,8 +45,6 @@ from typing import Literal
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import declare_fields
-
 from options.env import OptionsEnv
 from options.graph import discover_options
 from options.room_options import hallway_options
@@ -64,7 +62,6 @@ from ..runs import RunFolder, default_run_dir
 GOALS = {"G1": G1, "G2": G2}
 
 
-@declare_fields()
 @dataclass
 class OptionLearningConfig:
     """Settings of both parts (defaults take about a minute on 2 cores)."""

@@ -40,8 +40,6 @@ from typing import Any, Literal
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import declare_fields
-
 from options.abstraction import RBFFeatures, RoomAbstraction
 from options.env import OptionsEnv
 from options.smdp import evaluate
@@ -67,7 +65,6 @@ STARTS = {"random": None, "corner": START}
 LEARNERS = ("smdp_q", "linear_q", "pg")
 
 
-@declare_fields()
 @dataclass
 class ContinuousConfig:
     """Settings of the continuous hallway experiment (defaults: shipped skills, 3 seeds, ~1 min on 2 cores)."""

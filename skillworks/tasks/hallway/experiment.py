@@ -36,8 +36,6 @@ import numpy as np
 import tyro
 from tqdm.auto import tqdm
 
-from worlds.validation import declare_fields
-
 from options.batched_learners import BatchedConfig, TabularRun, learn_runs
 from options.env import OptionsEnv
 from options.gradient import OptionPolicyGradient
@@ -61,7 +59,6 @@ LEARNERS = ("q-learning", "sarsa", "policy-gradient")
 LEARNER_TITLES = {"q-learning": "SMDP Q-learning", "sarsa": "SMDP SARSA", "policy-gradient": "REINFORCE"}
 
 
-@declare_fields()
 @dataclass
 class HallwayConfig:
     """Settings of the hallway replication (defaults: the paper's, 30 seeds, about 20 s on 2 cores)."""

@@ -36,8 +36,6 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import declare_fields
-
 from options.execution import run_option
 from options.option import Option
 from options.regions import hallway_regions
@@ -66,7 +64,6 @@ WHERE = ("heldout", "far", "door")
 """The skills compared and the three sets of starts (module docstring)."""
 
 
-@declare_fields()
 @dataclass
 class SedsHallwayConfig:
     """Settings of the SEDS-versus-DMP hallway comparison (defaults: about 30 s on 2 cores)."""

@@ -51,8 +51,6 @@ import gymnasium as gym
 import numpy as np
 from tqdm.auto import tqdm
 
-from worlds.validation import declare_fields
-
 from options.env import OptionsEnv
 from options.smdp import run_decisions
 from options.execution import run_option
@@ -199,7 +197,6 @@ def training_info(mode: str, directory: str | os.PathLike | None = None) -> dict
     return trained.read_json(trained.source(directory).joinpath(f"kitchen_{mode}.json"))
 
 
-@declare_fields()
 @dataclass
 class KitchenConfig:
     """Settings of the kitchen experiment (defaults: shipped skills, 3 seeds, a few minutes on 2 cores)."""
