@@ -146,6 +146,7 @@ def test_continuous_world_has_its_own_flags(capsys):
     (["option-learning", "--slip", "-1"], "slip = -1.0: must be a finite real number in [0, 1]"),
     (["ablate", "hallway-options", "--workers", "0"], "ablate: workers = 0: must be an integer ≥ 1"),
     (["ablate", "hallway-options", "--workers", "10000"], "ablate: workers = 10000: this machine has"),
+    (["ablate", "hallway-options", "--timeout", "0"], "ablate: timeout = 0.0: must be a finite real number > 0"),
     (["render", "GridFourRooms", "--policy", "os:system"], "--policy os:system: system is not a policy factory"),
     (["render", "GridFourRooms", "--policy", "shutil:rmtree"], "--policy shutil:rmtree: rmtree is not a policy factory"),
     (["render", "GridFourRooms", "--out", "afile"], "--out = 'afile': 'afile' is a file, not a folder"),

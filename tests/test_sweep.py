@@ -340,6 +340,25 @@ def test_failing_worker_is_recorded_retried_and_others_finish(tmp_path, referenc
     assert "16 of 20 runs finished" in (out / "summary.md").read_text()
 
 
+def test_a_run_over_the_timeout_is_stopped_recorded_and_the_others_finish(tmp_path, reference):
+    """``timeout``: a run still going is killed with its worker and charged a failed attempt; none is left."""
+    data = spec_dict(seeds=2)
+    data["variants"]["stuck"] = {"delay": 60.0}                   # 6 episodes of a minute each
+    out = tmp_path / "s"
+    before = set(_children(os.getpid()))
+    report = Sweep(SweepSpec.from_dict(data), out, workers=2, progress=False, timeout=2.0).run()
+    assert report["failed"] == [("stuck", 0), ("stuck", 1)]
+    assert "took longer than the timeout of 2 s; its worker was stopped" in report["errors"][("stuck", 0)]
+    rows = keyed(CsvLog(out / "results.csv").rows())
+    assert rows == {k: v for k, v in reference.items() if k[1] < 2}
+    assert _all_gone([pid for pid in _children(os.getpid()) if pid not in before])   # killed workers too
+    with pytest.raises(ValueError, match=r"Sweep: timeout = 0: must be a finite real number > 0 or None"):
+        Sweep(SweepSpec.from_dict(data), tmp_path / "t", timeout=0)
+    with pytest.raises(ValueError, match="Sweep: workers = 10000: this machine has"):
+        Sweep(SweepSpec.from_dict(data), tmp_path / "u", workers=10000)
+    assert not (tmp_path / "t").exists() and not (tmp_path / "u").exists()
+
+
 def test_summary_and_plots_written_and_on_demand_for_partial_sweep(tmp_path, reference):
     out = tmp_path / "s"
     Sweep(SweepSpec.from_dict(spec_dict()), out, workers=2, progress=False).run()

@@ -19,7 +19,7 @@ from pathlib import Path
 from urllib.parse import urlsplit
 from typing import Any
 
-from worlds.validation import LIMITS, declare, integer, max_workers, optional
+from worlds.validation import LIMITS, declare, integer, max_workers, optional, real
 
 from .spec import SweepConfigError
 from .tasks import Task, execute, worker_init
@@ -100,10 +100,13 @@ class LocalBackend:
     of memory) identifies exactly the run that killed it: that run alone is charged a
     failed attempt and the worker is replaced. Workers end with the runner
     (:mod:`skillworks.processes`: ``PR_SET_PDEATHSIG`` on Linux, else a watchdog thread).
+    A run still going ``timeout`` seconds after it was sent is stopped with its worker (SIGKILL)
+    and charged a failed attempt that says so; the worker is replaced.
     """
 
-    @declare(workers=integer(ge=1, le=max_workers()))  # more processes than cores only slow a sweep down
-    def __init__(self, workers: int):
+    @declare(workers=integer(ge=1, le=max_workers()),  # more processes than cores only slow a sweep down
+             timeout=optional(real(gt=0)))
+    def __init__(self, workers: int, timeout: float | None = None):
         import multiprocessing as mp
         from multiprocessing.connection import wait
 
@@ -113,6 +116,7 @@ class LocalBackend:
         self._queue: list[Task] = []
         self._idle: list[tuple[Any, Any]] = [self._spawn() for _ in range(workers)]
         self._busy: dict[Any, tuple[Any, Task, float]] = {}   # pipe end → (process, task, sent at)
+        self.timeout = timeout
 
     def _spawn(self) -> tuple[Any, Any]:
         ours, theirs = self._ctx.Pipe(duplex=True)
@@ -134,7 +138,11 @@ class LocalBackend:
 
     def wait(self) -> list[dict[str, Any]]:
         out = []
-        for conn in self._wait(list(self._busy)):
+        ready = self._wait(list(self._busy), timeout=self._time_left())
+        if not ready:                      # the timeout passed: stop the runs that are over it
+            out = [self._stop(conn) for conn, (_, _, sent) in list(self._busy.items())
+                   if time.perf_counter() - sent >= self.timeout]
+        for conn in ready:
             process, task, sent = self._busy.pop(conn)
             try:
                 reply = conn.recv()
@@ -156,6 +164,25 @@ class LocalBackend:
             out.append(reply)
         self._fill()
         return out
+
+    def _time_left(self) -> float | None:
+        """Seconds until the oldest busy run reaches the timeout (``None``: no timeout, wait for a reply)."""
+        if self.timeout is None or not self._busy:
+            return None
+        oldest = min(sent for _, _, sent in self._busy.values())
+        return max(0.0, oldest + self.timeout - time.perf_counter())
+
+    def _stop(self, conn: Any) -> dict[str, Any]:
+        """Kill the worker of a run over the timeout, replace it, and reply that run's failure."""
+        process, task, _ = self._busy.pop(conn)
+        process.kill()
+        process.join()
+        conn.close()
+        self._idle.append(self._spawn())
+        self._fill()
+        return {"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
+                "error": f"the run took longer than the timeout of {self.timeout:g} s; its worker was stopped",
+                "traceback": ""}
 
     @property
     def pending(self) -> int:
@@ -190,8 +217,10 @@ class RayBackend:
     (:func:`~skillworks.sweep.tasks.execute`): a re-run never adds a second row.
     """
 
-    @declare(workers=optional(integer(ge=1, le=LIMITS["size"])), max_retries=integer(ge=0, le=100))
-    def __init__(self, workers: int | None, address: str | None, max_retries: int = RAY_MAX_RETRIES):
+    @declare(workers=optional(integer(ge=1, le=LIMITS["size"])), max_retries=integer(ge=0, le=100),
+             timeout=optional(real(gt=0)))
+    def __init__(self, workers: int | None, address: str | None, max_retries: int = RAY_MAX_RETRIES,
+                 timeout: float | None = None):
         try:
             import ray
         except ImportError:
@@ -214,15 +243,29 @@ class RayBackend:
                 raise SweepConfigError(f"{where}: token authentication failed ({RAY_TOKEN_HINT})") from e
         self._remote = ray.remote(num_cpus=1, max_retries=max_retries, retry_exceptions=False)(execute)
         self._refs: dict[Any, Task] = {}
+        self._sent: dict[Any, float] = {}
+        self.timeout = timeout
 
     def submit(self, task: Task) -> None:
-        self._refs[self._remote.remote(task)] = task
+        ref = self._remote.remote(task)
+        self._refs[ref], self._sent[ref] = task, time.perf_counter()
 
     def wait(self) -> list[dict[str, Any]]:
-        done, _ = self._ray.wait(list(self._refs), num_returns=1)
+        left = None if self.timeout is None else max(
+            0.0, min(self._sent.values()) + self.timeout - time.perf_counter())
+        done, _ = self._ray.wait(list(self._refs), num_returns=1, timeout=left)
         out = []
+        if not done:                       # the timeout passed: cancel the runs that are over it
+            for ref in [r for r, sent in self._sent.items() if time.perf_counter() - sent >= self.timeout]:
+                task = self._refs.pop(ref)
+                del self._sent[ref]
+                self._ray.cancel(ref, force=True)
+                out.append({"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
+                            "error": f"the run took longer than the timeout of {self.timeout:g} s; it was "
+                                     "cancelled", "traceback": ""})
         for ref in done:
             task = self._refs.pop(ref)
+            self._sent.pop(ref, None)
             try:
                 out.append(self._ray.get(ref))
             except Exception as e:  # worker died more than max_retries times, or the task could not run

@@ -29,7 +29,7 @@ from typing import Annotated, Literal
 
 import tyro
 
-from worlds.validation import check, declare_fields, integer
+from worlds.validation import check, declare_fields, integer, real
 
 from ..commands import UsageError, check_workers, command_main, doc_summary, out_folder, parse
 from ..runs import RunFolderError
@@ -67,11 +67,15 @@ class SweepArgs:
     tensorboard: bool = True
     """Write TensorBoard scalars into every cell's run folder (when its function takes ``tensorboard=``; needs the
     tensorboard package)."""
+    timeout: float | None = None
+    """Seconds a run may take; one still going is stopped and recorded as a failed attempt (default: no limit)."""
 
     def __post_init__(self):
         if self.workers is not None:  # a Ray cluster may have more cores than this machine
             self.workers = (check_workers(self.workers, "ablate") if self.backend == "local"
                             else check(self.workers, integer(ge=1), "workers", "ablate"))
+        if self.timeout is not None:
+            self.timeout = check(self.timeout, real(gt=0), "timeout", "ablate")
         if self.seeds is not None and self.seeds < 1:
             raise ValueError(f"--seeds must be ≥ 1, got {self.seeds}")
 
@@ -95,7 +99,7 @@ def run_spec(spec: SweepSpec, args: SweepArgs, command: str) -> int:
         return 0
     out = out_folder(args.out, f"{command}-{spec.name}" if spec.name else command)
     sweep = Sweep(spec, out, backend=args.backend, workers=args.workers, ray_address=args.ray_address,
-                  progress=not args.quiet, tensorboard=args.tensorboard)
+                  progress=not args.quiet, tensorboard=args.tensorboard, timeout=args.timeout)
     try:
         report = sweep.run()
     except (KeyboardInterrupt, Interrupted):

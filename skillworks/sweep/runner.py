@@ -21,6 +21,8 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from worlds.validation import InvalidParameter, declare, integer, max_workers, optional, real
+
 from ..runs import CsvLog, RunFolder
 from .backends import LocalBackend, RayBackend, check_ray_address
 from .spec import SweepConfigError, SweepSpec, init_fields
@@ -28,6 +30,7 @@ from .summary import summarize
 from .tasks import Task
 
 __all__ = ["Interrupted", "Sweep"]
+
 
 class Interrupted(Exception):
     """The runner got SIGTERM (its workers are stopped; re-running resumes)."""
@@ -40,11 +43,15 @@ class Sweep:
     (:func:`~skillworks.sweep.tasks.keywords`): ``True`` (the default) writes TensorBoard
     events into each run folder ``runs/<variant>/seed_<s>`` when tensorboard is importable.
     It is a choice of this run, not part of the spec: a resumed sweep may change it.
+    ``timeout`` (seconds, default none) stops a run still going that long after it was sent
+    and records a failed attempt that says so (it is retried like any other failure).
+    ``workers`` may not exceed this machine's cores on the local backend.
     """
 
+    @declare(workers=optional(integer(ge=1)), timeout=optional(real(gt=0)))
     def __init__(self, spec: SweepSpec, out: str | os.PathLike, backend: str = "local",
                  workers: int | None = None, ray_address: str | None = None, progress: bool = True,
-                 tensorboard: bool = True):
+                 tensorboard: bool = True, timeout: float | None = None):
         if backend not in ("local", "ray"):
             raise SweepConfigError(f"unknown backend {backend!r}; choose 'local' or 'ray'")
         if not isinstance(tensorboard, bool):
@@ -52,7 +59,11 @@ class Sweep:
         self.spec, self.out = spec, Path(out)
         self.backend, self.ray_address, self.progress = backend, ray_address, progress
         self.tensorboard = tensorboard
-        self.workers = workers or max(1, min(os.cpu_count() or 1, len(spec.seeds) * len(spec.variants)))
+        self.workers = workers or max(1, min(max_workers(), len(spec.seeds) * len(spec.variants)))
+        if backend == "local" and self.workers > max_workers():  # refused before the sweep folder is made
+            raise InvalidParameter(f"Sweep: workers = {self.workers}: this machine has {max_workers()} cores; "
+                                   f"at most {max_workers()} workers")
+        self.timeout = timeout
         self.configs = spec.configs()  # every check happens here, before anything runs or is written
 
     def run(self) -> dict[str, Any]:
@@ -91,8 +102,8 @@ class Sweep:
                 "errors": failed, "summary": summary, "timings": overhead}
 
     def _loop(self, todo, results, failures, previous, failed, done, overhead) -> None:
-        backend = (LocalBackend(self.workers) if self.backend == "local"
-                   else RayBackend(self.workers, self.ray_address))
+        backend = (LocalBackend(self.workers, timeout=self.timeout) if self.backend == "local"
+                   else RayBackend(self.workers, self.ray_address, timeout=self.timeout))
         attempts_left = {key: self.spec.retries + 1 for key in todo}
         sweep_id = self._sweep_id
         queue = list(todo)
