@@ -389,7 +389,7 @@ def test_rerun_of_a_finished_task_keeps_the_folder_and_returns_the_same_record(t
 def test_ray_backend_rejects_a_negative_retry_count():
     from skillworks.sweep.backends import RayBackend
 
-    with pytest.raises(ValueError, match="max_retries must be an int ≥ 0, got -1"):
+    with pytest.raises(ValueError, match=r"RayBackend: max_retries = -1: must be an integer in \[0, 100\]"):
         RayBackend(None, None, max_retries=-1)
 
 

@@ -184,6 +184,7 @@ def _minimal_arguments(tmp: Path) -> dict[str, dict]:
     from options.core import checkpoint
     from options.models import primitive_options
     from skills.policies import StableLinearPolicy
+    from skillworks.sweep import SweepSpec
     from worlds.grid import GridWorld
     from worlds.kitchen import KITCHEN
 
@@ -234,12 +235,20 @@ def _minimal_arguments(tmp: Path) -> dict[str, dict]:
                                                                   "layout": str(KITCHEN)},
         "skillworks.tasks.pusht.planner.PushModel.__init__": {"n_pushes": 4},
         "skillworks.sweep.backends.LocalBackend.__init__": {"workers": 1},
+        "skillworks.sweep.runner.Sweep.__init__": {"spec": SweepSpec.from_dict({"example": "hallway", "seeds": 1,
+                                                                                "variants": {"a": {}}}),
+                                                   "out": tmp / "sweep"},
         "skillworks.stats.interval": {"scores": scores, "reps": 20},
         "skillworks.stats.intervals": {"score_dict": {"a": scores}, "reps": 20},
         "skillworks.stats.improvement_interval": {"x": scores, "y": scores, "reps": 20},
         "skillworks.stats.profile_band": {"scores": scores, "taus": [0.5, 1.0], "reps": 20},
         "skillworks.stats.curve_band": {"curves": np.arange(12.0).reshape(3, 4), "reps": 20},
     }
+
+
+@pytest.fixture(scope="module")
+def minimal(tmp_path_factory) -> dict[str, dict]:
+    return _minimal_arguments(tmp_path_factory.mktemp("walk"))
 
 
 def _owner(key: str):
@@ -414,10 +423,10 @@ def _call(target, arguments: dict):
 @pytest.mark.parametrize("key, name", CASES, ids=[f"{k.removesuffix('.__init__')}:{n}" for k, n in CASES])
 @settings(deadline=None)
 @given(value=BAD)
-def test_every_declared_parameter_is_accepted_and_works_or_refused_naming_it(key, name, value, tmp_path_factory):
+def test_every_declared_parameter_is_accepted_and_works_or_refused_naming_it(key, name, value, minimal):
     target = _owner(key)
     spec = _parameters(key, target)[name]
-    arguments = {**_minimal_arguments(tmp_path_factory.mktemp("w")).get(key, {}), name: value}
+    arguments = {**minimal.get(key, {}), name: value}
     try:
         check(value, spec, name)
         allowed = True
