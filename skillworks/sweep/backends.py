@@ -22,7 +22,7 @@ from typing import Any
 from worlds.validation import LIMITS, declare, integer, max_workers, optional, real
 
 from .spec import SweepConfigError
-from .tasks import Task, execute, worker_init
+from .tasks import Task, execute, failure, worker_init
 
 __all__ = ["RAY_MAX_RETRIES", "RAY_CONNECT_TIMEOUT", "LocalBackend", "RayBackend", "check_ray_address"]
 
@@ -153,8 +153,7 @@ class LocalBackend:
                 process.join()
                 code = process.exitcode
                 why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-                reply = {"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
-                         "error": f"worker process died ({why}) without a result", "traceback": ""}
+                reply = failure(task, f"worker process died ({why}) without a result")
                 self._idle.append(self._spawn())
             else:
                 if reply["ok"]:            # overhead: from sending the task to its reply, less the run
@@ -179,10 +178,7 @@ class LocalBackend:
         process.join()
         conn.close()
         self._idle.append(self._spawn())
-        self._fill()
-        return {"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
-                "error": f"the run took longer than the timeout of {self.timeout:g} s; its worker was stopped",
-                "traceback": ""}
+        return failure(task, f"the run took longer than the timeout of {self.timeout:g} s; its worker was stopped")
 
     @property
     def pending(self) -> int:
@@ -260,18 +256,16 @@ class RayBackend:
                 task = self._refs.pop(ref)
                 del self._sent[ref]
                 self._ray.cancel(ref, force=True)
-                out.append({"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
-                            "error": f"the run took longer than the timeout of {self.timeout:g} s; it was "
-                                     "cancelled", "traceback": ""})
+                out.append(failure(task, f"the run took longer than the timeout of {self.timeout:g} s; it was "
+                                         "cancelled"))
         for ref in done:
             task = self._refs.pop(ref)
             self._sent.pop(ref, None)
             try:
                 out.append(self._ray.get(ref))
             except Exception as e:  # worker died more than max_retries times, or the task could not run
-                out.append({"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
-                            "error": f"ray task failed (a dead worker's task is re-run at most "
-                                     f"{self.max_retries} times): {type(e).__name__}: {e}", "traceback": ""})
+                out.append(failure(task, f"ray task failed (a dead worker's task is re-run at most "
+                                         f"{self.max_retries} times): {type(e).__name__}: {e}"))
         return out
 
     @property

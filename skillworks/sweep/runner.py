@@ -21,8 +21,9 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from worlds.validation import InvalidParameter, declare, integer, max_workers, optional, real
+from worlds.validation import declare, integer, max_workers, optional, real
 
+from ..commands import check_workers
 from ..runs import CsvLog, RunFolder
 from .backends import LocalBackend, RayBackend, check_ray_address
 from .spec import SweepConfigError, SweepSpec, init_fields
@@ -60,9 +61,8 @@ class Sweep:
         self.backend, self.ray_address, self.progress = backend, ray_address, progress
         self.tensorboard = tensorboard
         self.workers = workers or max(1, min(max_workers(), len(spec.seeds) * len(spec.variants)))
-        if backend == "local" and self.workers > max_workers():  # refused before the sweep folder is made
-            raise InvalidParameter(f"Sweep: workers = {self.workers}: this machine has {max_workers()} cores; "
-                                   f"at most {max_workers()} workers")
+        if backend == "local":  # refused before the sweep folder is made
+            check_workers(self.workers, "Sweep")
         self.timeout = timeout
         self.configs = spec.configs()  # every check happens here, before anything runs or is written
 

@@ -31,7 +31,7 @@ import numpy as np
 from ..processes import worker_initializer
 from .spec import resolve_example
 
-__all__ = ["RESERVED", "Task", "execute", "keywords", "worker_init"]
+__all__ = ["RESERVED", "Task", "execute", "failure", "keywords", "worker_init"]
 
 RESERVED = ("variant", "seed", "attempts", "seconds")
 
@@ -97,6 +97,12 @@ def keywords(run: Any, **candidates: Any) -> dict[str, Any]:
                                                              inspect.Parameter.VAR_POSITIONAL)}
 
 
+def failure(task: Task, error: str, trace: str = "") -> dict[str, Any]:
+    """The reply of a failed attempt at ``task``: ``{"ok": False, "variant", "seed", "attempt", "error", "traceback"}``."""
+    return {"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
+            "error": error, "traceback": trace}
+
+
 def execute(task: Task) -> dict[str, Any]:
     """Run one (variant, seed) in a fresh partial folder; rename it into place when done.
 
@@ -136,8 +142,7 @@ def execute(task: Task) -> dict[str, Any]:
         return {"ok": True, "record": record, "files": files}
     except Exception as e:  # reported to the runner, which records and retries
         shutil.rmtree(partial, ignore_errors=True)
-        return {"ok": False, "variant": task.variant, "seed": task.seed, "attempt": task.attempt,
-                "error": f"{type(e).__name__}: {e}", "traceback": traceback.format_exc()}
+        return failure(task, f"{type(e).__name__}: {e}", traceback.format_exc())
 
 
 def _same_sweep(sweep_dir: Path, sweep_id: str) -> bool:
