@@ -28,13 +28,13 @@ import re
 import sys
 import threading
 from pathlib import Path
-from typing import Annotated, Any, Generic, TypeVar, get_args, get_origin, get_type_hints
+from typing import Annotated, Any, Generic, TypeVar
 from collections.abc import Callable
 
 import tyro
 from tyro.constructors import ConstructorRegistry, StructConstructorSpec, StructTypeInfo
 
-from worlds.validation import (InvalidParameter, check, check_fields, check_folder, integer, max_workers,
+from worlds.validation import (InvalidParameter, check, check_fields, check_folder, field_kind, integer, max_workers,
                                real)
 
 from .runs import TENSORBOARD_MISSING, RunFolder, RunFolderError, default_run_dir
@@ -147,11 +147,8 @@ def check_ranges(config: Any, positive: tuple[str, ...] = (), non_negative: tupl
     ``workers`` is at most this machine's cores; every other ``int``, ``float``, ``bool`` or
     ``Literal`` field has its annotated type (never a bool for a number), and a tuple of names
     names each once.  A refusal is a ``ValueError`` naming the field, the value and what is allowed."""
-    hints = get_type_hints(type(config), include_extras=True)
-
     def number(name: str, **bounds: float) -> Any:
-        kind = _base(hints.get(name))
-        return integer(**bounds) if kind is int else real(**bounds)
+        return integer(**bounds) if field_kind(type(config), name) is int else real(**bounds)
 
     specs: dict[str, Any] = {}
     for names, bounds in ((positive, {"ge": 1}), (non_negative, {"ge": 0}), (probabilities, {"ge": 0, "le": 1}),
@@ -176,14 +173,6 @@ def check_workers(workers: Any, owner: str = "") -> int:
         raise InvalidParameter(f"{owner + ': ' if owner else ''}workers = {workers}: this machine has {cores} "
                                f"core{'s' if cores > 1 else ''}; at most {cores} workers")
     return workers
-
-
-def _base(annotation: Any) -> Any:
-    """``int`` or ``float`` out of ``Annotated[…]`` and ``… | None``."""
-    while get_origin(annotation) is Annotated:
-        annotation = get_args(annotation)[0]
-    args = [a for a in get_args(annotation) if a is not type(None)]
-    return args[0] if len(args) == 1 else annotation
 
 
 def check_seed_value(seed: Any) -> int:

@@ -46,7 +46,7 @@ from pydantic import Field, Strict, TypeAdapter, ValidationError
 
 __all__ = ["InvalidParameter", "ParameterTypeError", "real", "integer", "sizes", "choice", "optional", "flag", "Pair",
            "declare", "declare_fields", "check", "check_fields", "check_options", "field_specs", "check_folder",
-           "describe", "declarations", "limits_table", "LIMITS", "check_table", "max_workers"]
+           "describe", "declarations", "limits_table", "LIMITS", "check_table", "max_workers", "field_hints", "field_kind"]
 
 F = TypeVar("F", bound=Callable[..., Any])
 
@@ -213,6 +213,11 @@ def check(value: Any, spec: Any, name: str, owner: str = "") -> Any:
 _DECLARED: dict[str, tuple[Callable[..., Any], dict[str, Any], tuple[Pair, ...]]] = {}
 
 
+def _named(specs: dict[str, Any], pairs: tuple[Pair, ...]) -> list[str]:
+    """Every parameter a declaration names: its specs' and its pairs'."""
+    return [*specs, *(p.low for p in pairs), *(p.high for p in pairs)]
+
+
 def declare(*pairs: Pair, **specs: Any) -> Callable[[F], F]:
     """Check the declared parameters of the decorated function (a constructor, usually) each time it is called.
 
@@ -222,8 +227,7 @@ def declare(*pairs: Pair, **specs: Any) -> Callable[[F], F]:
     """
     def decorate(fn: F) -> F:
         signature = inspect.signature(fn)
-        unknown = [n for n in list(specs) + [p.low for p in pairs] + [p.high for p in pairs]
-                   if n not in signature.parameters]
+        unknown = [n for n in _named(specs, pairs) if n not in signature.parameters]
         if unknown:
             raise TypeError(f"declare: {fn.__qualname__} has no parameter {unknown[0]!r}")
         qualname = fn.__qualname__.split("<locals>.")[-1]
@@ -256,8 +260,7 @@ def declare_fields(*pairs: Pair, **specs: Any) -> Callable[[type], type]:
     Put it above ``@dataclass``.
     """
     def decorate(cls: type) -> type:
-        unknown = [n for n in list(specs) + [p.low for p in pairs] + [p.high for p in pairs]
-                   if n not in {f.name for f in dataclasses.fields(cls)}]
+        unknown = [n for n in _named(specs, pairs) if n not in {f.name for f in dataclasses.fields(cls)}]
         if unknown:
             raise TypeError(f"declare_fields: {cls.__qualname__} has no field {unknown[0]!r}")
         inherited, inherited_pairs = getattr(cls, "__declared_fields__", ({}, ()))
@@ -294,16 +297,14 @@ def limits_table(modules: tuple[str, ...] = ("worlds.", "options.", "skills.", "
     """The declared parameters as a Markdown table (owner, parameter, what is allowed), sorted by owner.
 
     ``modules`` keeps the declarations of modules whose name starts with one of them (the library's four
-    packages by default).  The limits
-    page of the docs holds this table, and a test regenerates it.
+    packages by default).  The limits page of the docs holds this table, and a test regenerates it.
     """
     rows = ["| where | parameter | allowed |", "|---|---|---|"]
     for key in sorted(_DECLARED):
-        _, specs, pairs = _DECLARED[key]
+        target, specs, pairs = _DECLARED[key]
         if not key.startswith(modules):
             continue
         owner = key.removesuffix(".__init__")
-        target = _DECLARED[key][0]
         if isinstance(target, type):
             specs, names, pairs = field_specs(target)
             rows += [f"| `{owner}` | `{name}` | names, each at most once |" for name in sorted(names)]
@@ -315,11 +316,17 @@ def limits_table(modules: tuple[str, ...] = ("worlds.", "options.", "skills.", "
     return "\n".join(rows) + "\n"
 
 
+def _unannotated(annotation: Any) -> Any:
+    """``annotation`` without ``Annotated[…]`` (tyro's markers and other metadata)."""
+    while get_origin(annotation) is Annotated:
+        annotation = get_args(annotation)[0]
+    return annotation
+
+
 def _field_spec(annotation: Any) -> Any | None:
     """The declaration a dataclass field's annotation implies (``int`` → :func:`integer`, ``float`` → :func:`real`,
     ``bool`` → :func:`flag`, a ``Literal`` → :func:`choice`, each ``| None`` too); ``None`` for other types."""
-    while get_origin(annotation) is Annotated:
-        annotation = get_args(annotation)[0]
+    annotation = _unannotated(annotation)
     args = get_args(annotation)
     if get_origin(annotation) in (Union, UnionType) and type(None) in args:
         rest = [a for a in args if a is not type(None)]
@@ -331,8 +338,7 @@ def _field_spec(annotation: Any) -> Any | None:
 
 
 def _is_name_tuple(annotation: Any) -> bool:
-    while get_origin(annotation) is Annotated:
-        annotation = get_args(annotation)[0]
+    annotation = _unannotated(annotation)
     args = get_args(annotation)
     return (get_origin(annotation) in (tuple, list) and bool(args)
             and (args[0] is str or get_origin(args[0]) is Literal))
@@ -369,14 +375,27 @@ def check_fields(config: Any, *pairs: Pair, **specs: Any) -> None:
 
 
 @functools.cache
+def field_hints(cls: type) -> dict[str, Any]:
+    """A dataclass's resolved field annotations (``{}`` if one cannot be resolved here).  Worked out once per class."""
+    try:
+        return get_type_hints(cls, include_extras=True)
+    except (NameError, TypeError):  # an annotation this module cannot resolve: only the declared fields
+        return {}
+
+
+def field_kind(cls: type, name: str) -> Any:
+    """The type a dataclass field holds, without ``Annotated[…]`` and ``… | None``: ``int`` for ``int | None``."""
+    annotation = _unannotated(field_hints(cls).get(name))
+    args = [a for a in get_args(annotation) if a is not type(None)]
+    return args[0] if get_origin(annotation) in (Union, UnionType) and len(args) == 1 else annotation
+
+
+@functools.cache
 def field_specs(cls: type) -> tuple[dict[str, Any], frozenset[str], tuple[Pair, ...]]:
     """A dataclass's field declarations: those of :func:`declare_fields`, else the ones its annotations imply;
     the fields that are tuples of names; and its declared pairs.  Worked out once per class."""
     declared, pairs = getattr(cls, "__declared_fields__", ({}, ()))
-    try:
-        hints = get_type_hints(cls, include_extras=True)
-    except (NameError, TypeError):  # an annotation this module cannot resolve: only the declared fields
-        hints = {}
+    hints = field_hints(cls)
     specs: dict[str, Any] = {}
     for field in dataclasses.fields(cls):
         spec = declared.get(field.name, _field_spec(hints.get(field.name)))
