@@ -158,7 +158,7 @@ class CartPoleSwingUpEnv(FrameRendering, gym.Env):
     @declare(pole_length=real(gt=0, le=100), cart_mass=real(gt=0, le=1e4), pole_mass=real(gt=0, le=1e4),
              friction=real(ge=0, le=1e4), max_steps=integer(ge=1, le=LIMITS["horizon"]),
              substeps=integer(ge=1, le=LIMITS["substeps"]), init_std=real(ge=0, le=10),
-             render_mode=optional(choice("rgb_array", "human")))
+             render_mode=optional(choice(*metadata["render_modes"])))
     def __init__(self, pole_length: float = POLE_LENGTH, cart_mass: float = CART_MASS, pole_mass: float = POLE_MASS,
                  friction: float = FRICTION, max_steps: int = MAX_STEPS, substeps: int = 50,
                  init_std: float = INIT_STD, render_mode: str | None = None):

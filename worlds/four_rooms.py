@@ -145,7 +145,7 @@ class FourRoomsEnv(physics.DiskWorld):
 
     window_title = "Skillworks four rooms"
 
-    @declare(**physics.disk_parameters(("human", "rgb_array")), observe_goal=flag())
+    @declare(**physics.disk_parameters(), observe_goal=flag())
     def __init__(
         self,
         layout: Layout = FOUR_ROOMS,

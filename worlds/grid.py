@@ -277,7 +277,7 @@ class GridWorld(LazyExactModel, gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 8}
 
-    @declare(**GRID_PARAMETERS, render_mode=optional(choice("rgb_array")), cell_px=integer(ge=4, le=256),
+    @declare(**GRID_PARAMETERS, render_mode=optional(choice(*metadata["render_modes"])), cell_px=integer(ge=4, le=256),
              dynamics=choice(*DYNAMICS))
     def __init__(
         self,

@@ -193,7 +193,7 @@ class KitchenEnv(physics.DiskWorld):
 
     window_title = "Skillworks kitchen"
 
-    @declare(**physics.disk_parameters(("human", "rgb_array")), n_blocks=integer(ge=1, le=64), gripper=flag(),
+    @declare(**physics.disk_parameters(), n_blocks=integer(ge=1, le=64), gripper=flag(),
              grasp_margin=real(gt=0, le=0.5), floor_friction=real(gt=0), observe_targets=flag())
     def __init__(
         self,

@@ -171,7 +171,7 @@ class ParticleEnv(FrameRendering, gym.Env):
     window_title = "Skillworks particle"
 
     @declare(max_steps=integer(ge=1, le=LIMITS["horizon"]), reset_mode=choice("origin", "uniform"),
-             render_mode=optional(choice("rgb_array", "human")))
+             render_mode=optional(choice(*metadata["render_modes"])))
     def __init__(self, max_steps: int = 200, reset_mode: str = "origin", target=TARGET,
                  render_mode: str | None = None):
         self.max_steps = max_steps

@@ -103,7 +103,7 @@ class PendulumEnv(FrameRendering, gym.Env):
     window_title = "Skillworks pendulum"
 
     @declare(max_steps=integer(ge=1, le=LIMITS["horizon"]), reset_mode=choice("rest", "uniform"), damping=real(ge=0),
-             continuous=flag(), render_mode=optional(choice("rgb_array", "human")))
+             continuous=flag(), render_mode=optional(choice(*metadata["render_modes"])))
     def __init__(self, max_steps: int = 100, reset_mode: str = "rest", damping: float = 0.0,
                  continuous: bool = False, render_mode: str | None = None):
         self.max_steps, self.reset_mode, self.damping = max_steps, reset_mode, damping

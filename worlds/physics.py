@@ -436,15 +436,15 @@ def add_block(
     return Block(body, shape, (pivot, gear), (w / 2, h / 2))
 
 
-def disk_parameters(render_modes: tuple[str, ...]) -> dict[str, Any]:
-    """The declared parameters (:func:`~worlds.validation.declare`) every disk world shares, for a world that
-    renders in ``render_modes``.  Sizes are bounded by :data:`~worlds.validation.LIMITS`; the radius must let
-    the disk pass a one-cell hallway and exceed the contact slop."""
+def disk_parameters() -> dict[str, Any]:
+    """The declared parameters (:func:`~worlds.validation.declare`) every disk world shares; its render modes are
+    :class:`DiskWorld`'s ``metadata``.  Sizes are bounded by :data:`~worlds.validation.LIMITS`; the radius must
+    let the disk pass a one-cell hallway and exceed the contact slop."""
     positive = real(gt=0)
     return dict(action_type=choice("velocity", "force"), reward=choice("sparse", "dense"), shaping=real(),
                 max_episode_steps=integer(ge=1, le=LIMITS["horizon"]), substeps=integer(ge=1, le=LIMITS["substeps"]),
                 dt=positive, max_speed=positive, radius=real(gt=4 * COLLISION_SLOP, lt=0.5), max_force=positive,
-                accel=positive, friction=positive, render_mode=optional(choice(*render_modes)),
+                accel=positive, friction=positive, render_mode=optional(choice(*DiskWorld.metadata["render_modes"])),
                 render_size=integer(ge=16, le=4096))
 
 
